@@ -1,0 +1,222 @@
+"""A factorised tri-plane field (K-Planes style) with a coarse-to-fine resolution schedule.
+
+Geometry: three 2-D feature planes over the scene box, ``xy``, ``xz`` and ``yz``. A point's feature at
+one scale is the Hadamard product of the three bilinear lookups (``grid_sample``, ``align_corners=True``)
+and the scales are concatenated (K-Planes, Fridovich-Keil et al. 2023).
+
+Coarse-to-fine without re-creating parameters: every plane parameter is allocated once at its *final*
+resolution ``R_f = (base - 1) * 2**L + 1``. At level ``l`` the field reads only the nodes at stride
+``2**(L_eff - l)`` (a strided view, i.e. a ``(base - 1) * 2**l + 1`` grid), so the coarse stage has
+few degrees of freedom. Raising the level overwrites the full parameter with the bilinear upsampling of
+the current coarse plane. Because bilinear interpolation with ``align_corners=True`` on a grid whose nodes
+contain the coarse nodes reproduces a piecewise-bilinear function exactly, the represented function is
+unchanged by the switch (up to float rounding; tested). Parameter tensors keep their shape and identity,
+so a standard optimiser created once keeps working (its moments for nodes that were unused stay zero).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+#: the three planes as pairs of coordinate axes (x=0, y=1, z=2); plane k is sampled at (u, v) =
+#: (point[a], point[b]) with u along the plane's width (last) axis and v along its height axis.
+PLANE_AXES: tuple[tuple[int, int], ...] = ((0, 1), (0, 2), (1, 2))
+
+
+def is_dyadic_resolution(resolution: int, base: int) -> bool:
+    """Whether ``resolution == (base - 1) * 2**k + 1`` for some k >= 0 (needed for exact upsampling)."""
+    if base < 2 or resolution < base:
+        return False
+    ratio = (resolution - 1) / (base - 1)
+    k = round(math.log2(ratio)) if ratio > 0 else -1
+    return k >= 0 and (base - 1) * 2**k + 1 == resolution
+
+
+def normalise_points(points: Tensor, bbox: Tensor) -> Tensor:
+    """Map points in the box to [-1, 1]^3.
+
+    Args:
+        points: (P, 3) points in ray space.
+        bbox: (2, 3) box corners [min, max].
+    Returns:
+        (P, 3) normalised coordinates (outside the box they exceed [-1, 1]; grid_sample clamps).
+    """
+    lo, hi = bbox[0], bbox[1]
+    return (points - lo) * (2.0 / (hi - lo)) - 1.0
+
+
+def triplane_features(planes: Tensor, coords: Tensor) -> Tensor:
+    """Hadamard product of the three bilinear plane lookups.
+
+    Args:
+        planes: (3, C, R, R) feature planes xy, xz, yz (height axis = second coordinate of the pair).
+        coords: (P, 3) normalised coordinates in [-1, 1] (clamped to the border outside).
+    Returns:
+        (P, C) features.
+    """
+    if planes.dim() != 4 or planes.shape[0] != 3:
+        raise ValueError(f"planes must be (3, C, R, R), got {tuple(planes.shape)}")
+    if coords.dim() != 2 or coords.shape[1] != 3:
+        raise ValueError(f"coords must be (P, 3), got {tuple(coords.shape)}")
+    # (3, 1, P, 2): plane k gets (u, v) = (coords[:, a], coords[:, b])
+    grid = torch.stack([coords[:, [a, b]] for a, b in PLANE_AXES], dim=0).unsqueeze(1)
+    grid = grid.to(planes.dtype)
+    sampled = F.grid_sample(planes, grid, mode="bilinear", padding_mode="border", align_corners=True)
+    sampled = sampled[:, :, 0, :]  # (3, C, P)
+    return (sampled[0] * sampled[1] * sampled[2]).transpose(0, 1)
+
+
+def triplane_features_reference(planes: Tensor, coords: Tensor) -> Tensor:
+    """Slow, explicit reference of :func:`triplane_features` (float64 loops over corners).
+
+    Args:
+        planes: (3, C, R, R).
+        coords: (P, 3) in [-1, 1].
+    Returns:
+        (P, C) features.
+    """
+    planes = planes.double()
+    coords = coords.double().clamp(-1.0, 1.0)
+    _, channels, height, width = planes.shape
+    out = torch.ones(coords.shape[0], channels, dtype=torch.float64)
+    for k, (a, b) in enumerate(PLANE_AXES):
+        u = (coords[:, a] + 1.0) * 0.5 * (width - 1)  # continuous column index
+        v = (coords[:, b] + 1.0) * 0.5 * (height - 1)  # continuous row index
+        u0 = u.floor().clamp(0, width - 1).long()
+        v0 = v.floor().clamp(0, height - 1).long()
+        u1 = (u0 + 1).clamp(max=width - 1)
+        v1 = (v0 + 1).clamp(max=height - 1)
+        fu = (u - u0.double()).unsqueeze(1)
+        fv = (v - v0.double()).unsqueeze(1)
+        plane = planes[k]  # (C, H, W)
+        value = (
+            plane[:, v0, u0].T * (1 - fu) * (1 - fv)
+            + plane[:, v0, u1].T * fu * (1 - fv)
+            + plane[:, v1, u0].T * (1 - fu) * fv
+            + plane[:, v1, u1].T * fu * fv
+        )
+        out = out * value
+    return out
+
+
+def upsample_plane(plane: Tensor, resolution: int) -> Tensor:
+    """Bilinear upsampling of (..., R, R) planes to (..., resolution, resolution), corners aligned.
+
+    For ``resolution - 1`` a multiple of ``R - 1`` the upsampled grid represents the same
+    piecewise-bilinear function as the input.
+    """
+    lead = plane.shape[:-2]
+    flat = plane.reshape(-1, 1, *plane.shape[-2:])
+    up = F.interpolate(flat, size=(resolution, resolution), mode="bilinear", align_corners=True)
+    return up.reshape(*lead, resolution, resolution)
+
+
+def plane_total_variation(planes: Tensor) -> Tensor:
+    """Mean squared difference of neighbouring nodes along both plane axes.
+
+    Args:
+        planes: (3, C, R, R).
+    Returns:
+        () scalar.
+    """
+    dv = planes[..., 1:, :] - planes[..., :-1, :]
+    du = planes[..., :, 1:] - planes[..., :, :-1]
+    return dv.square().mean() + du.square().mean()
+
+
+class TriPlaneField(nn.Module):
+    """Multi-scale tri-plane features with a coarse-to-fine level.
+
+    Args:
+        resolutions: final resolution of each scale, each ``(base_resolution - 1) * 2**k + 1``.
+        base_resolution: resolution at level 0 (a scale never exceeds its final resolution).
+        num_features: channels per scale (output is ``num_features * len(resolutions)``).
+        bbox: (2, 3) scene box.
+        init_range: features are initialised uniform in this range (product of three planes).
+    """
+
+    def __init__(
+        self,
+        resolutions: Sequence[int],
+        base_resolution: int,
+        num_features: int,
+        bbox: Tensor,
+        init_range: tuple[float, float] = (0.1, 0.5),
+    ) -> None:
+        super().__init__()
+        if not resolutions:
+            raise ValueError("resolutions must not be empty")
+        for res in resolutions:
+            if not is_dyadic_resolution(int(res), int(base_resolution)):
+                raise ValueError(
+                    f"resolution {res} is not (base_resolution - 1) * 2**k + 1 with base_resolution="
+                    f"{base_resolution}"
+                )
+        self.resolutions = [int(r) for r in resolutions]
+        self.base_resolution = int(base_resolution)
+        self.num_features = int(num_features)
+        self.max_level = max(self._levels_of(r) for r in self.resolutions)
+        lo, hi = init_range
+        self.planes = nn.ParameterList(
+            [
+                nn.Parameter(torch.empty(3, num_features, r, r).uniform_(lo, hi))
+                for r in self.resolutions
+            ]
+        )
+        self.register_buffer("bbox", torch.as_tensor(bbox, dtype=torch.float32).clone())
+        # current coarse-to-fine level (a buffer so that checkpoints carry it)
+        self.register_buffer("level", torch.zeros((), dtype=torch.int64))
+
+    @property
+    def output_dim(self) -> int:
+        return self.num_features * len(self.resolutions)
+
+    def _levels_of(self, resolution: int) -> int:
+        return int(round(math.log2((resolution - 1) / (self.base_resolution - 1))))
+
+    def current_resolution(self, scale: int) -> int:
+        """Resolution that scale ``scale`` reads at the current level."""
+        level = min(int(self.level), self._levels_of(self.resolutions[scale]))
+        return (self.base_resolution - 1) * 2**level + 1
+
+    def effective_planes(self) -> list[Tensor]:
+        """The (3, C, r, r) planes the field reads now (strided views of the full parameters)."""
+        out = []
+        for s, param in enumerate(self.planes):
+            stride = (self.resolutions[s] - 1) // (self.current_resolution(s) - 1)
+            out.append(param if stride == 1 else param[:, :, ::stride, ::stride])
+        return out
+
+    def forward(self, points: Tensor) -> Tensor:
+        """Features of (P, 3) ray-space points: (P, output_dim)."""
+        coords = normalise_points(points, self.bbox.to(points.dtype))
+        feats = [triplane_features(p.contiguous(), coords) for p in self.effective_planes()]
+        return feats[0] if len(feats) == 1 else torch.cat(feats, dim=-1)
+
+    @torch.no_grad()
+    def set_level(self, level: int) -> bool:
+        """Raise (or keep) the coarse-to-fine level; returns whether anything changed.
+
+        Raising overwrites each full-resolution parameter in place with the bilinear upsampling of the
+        plane read at the current level, so the represented function is preserved.
+        """
+        level = max(0, min(int(level), self.max_level))
+        if level == int(self.level):
+            return False
+        if level < int(self.level):
+            raise ValueError(f"coarse-to-fine level can only grow ({int(self.level)} -> {level})")
+        current = [p.detach().clone() for p in self.effective_planes()]
+        for s, param in enumerate(self.planes):
+            if current[s].shape[-1] != param.shape[-1]:
+                param.copy_(upsample_plane(current[s], param.shape[-1]))
+        self.level.fill_(level)
+        return True
+
+    def total_variation(self) -> Tensor:
+        """Plane TV summed over scales, on the planes read at the current level."""
+        return sum(plane_total_variation(p) for p in self.effective_planes())

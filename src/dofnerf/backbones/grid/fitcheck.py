@@ -1,0 +1,199 @@
+"""Standalone fit check of the grid backbone on a synthetic forward-facing scene (no data files).
+
+    python -m dofnerf.backbones.grid.fitcheck --steps 1500 --threads 2
+    python -m dofnerf.backbones.grid.fitcheck --bench --threads 2
+
+The scene: a few axis-aligned textured rectangles at different depths in front of a textured
+background wall, seen by a small grid of forward-facing pinhole cameras (NDC rays from
+``dofnerf.data.rays``). Ground-truth colours come from exact ray-plane intersections. The fit trains on
+random rays of the training views with Adam (one group per ``param_groups()`` entry, lr from
+``default_lrs()``) and prints held-out-view PSNR against training wall time (evaluation excluded).
+``--bench`` prints forward+backward milliseconds for 1024 rays and a 48x48 patch (2304 rays).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from dofnerf.api import Rays, SceneInfo
+from dofnerf.backbones.grid.model import GridBackbone
+from dofnerf.data.rays import grid_pixels, make_rays
+
+#: (z_world, x0, x1, y0, y1, texture frequency, colour phase) of each rectangle, nearest first; the
+#: last one is the background wall and covers every camera's view.
+PLANES: tuple[tuple[float, ...], ...] = (
+    (-1.6, -0.55, 0.05, -0.35, 0.25, 9.0, 0.0),
+    (-2.6, -0.2, 0.9, -0.6, 0.1, 6.0, 2.0),
+    (-4.0, -0.9, 0.4, 0.0, 0.9, 4.0, 4.0),
+    (-8.0, -1e3, 1e3, -1e3, 1e3, 1.5, 1.0),
+)
+
+
+def texture(x: Tensor, y: Tensor, freq: float, phase: float) -> Tensor:
+    """Colour (P, 3) in [0, 1] of a plane at in-plane coordinates x, y (P,) (world units)."""
+    checker = ((torch.floor(x * freq / math.pi) + torch.floor(y * freq / math.pi)) % 2) * 0.3
+    chans = [0.35 + 0.3 * torch.sin(freq * (x + 0.5 * y) + phase + 2.1 * c) for c in range(3)]
+    return (torch.stack(chans, dim=-1) + checker[:, None]).clamp(0.0, 1.0)
+
+
+def trace_colour(origins: Tensor, directions: Tensor) -> Tensor:
+    """Exact colour of world rays (P, 3), (P, 3) -> (P, 3): the first rectangle hit."""
+    best_s = torch.full(origins.shape[:1], float("inf"), dtype=origins.dtype)
+    colour = torch.zeros_like(origins)
+    for z, x0, x1, y0, y1, freq, phase in PLANES:
+        s = (z - origins[:, 2]) / directions[:, 2]
+        hit = origins + s[:, None] * directions
+        inside = (hit[:, 0] >= x0) & (hit[:, 0] <= x1) & (hit[:, 1] >= y0) & (hit[:, 1] <= y1) & (s > 0)
+        better = inside & (s < best_s)
+        best_s = torch.where(better, s, best_s)
+        colour = torch.where(better[:, None], texture(hit[:, 0], hit[:, 1], freq, phase), colour)
+    return colour
+
+
+@dataclass
+class SyntheticScene:
+    rays: Rays  # all rays of all views, view-major, row-major
+    rgb: Tensor  # (V * H * W, 3)
+    height: int
+    width: int
+    num_views: int
+    test_view: int
+
+    def view_slice(self, v: int) -> slice:
+        hw = self.height * self.width
+        return slice(v * hw, (v + 1) * hw)
+
+
+def make_scene(height: int = 96, width: int = 128, grid: int = 3, baseline: float = 0.12) -> SyntheticScene:
+    """A grid x grid array of cameras (spacing ``baseline``) looking down -z; the centre one is test."""
+    focal = 1.1 * width
+    pixels = grid_pixels(height, width)
+    parts, colours = [], []
+    offsets = torch.linspace(-baseline, baseline, grid)
+    view = 0
+    for oy in offsets.tolist():
+        for ox in offsets.tolist():
+            c2w = torch.eye(4)[:3].clone()
+            c2w[:, 3] = torch.tensor([ox, oy, 0.0])
+            ids = torch.full((pixels.shape[0],), view, dtype=torch.int64)
+            world = make_rays(c2w, pixels, ids, height=height, width=width, focal_px=focal, ndc=False,
+                              ndc_near=1.0, near=0.0, far=1.0)
+            colours.append(trace_colour(world.origins, world.directions))
+            parts.append(make_rays(c2w, pixels, ids, height=height, width=width, focal_px=focal, ndc=True,
+                                   ndc_near=1.0, near=0.0, far=1.0))
+            view += 1
+    return SyntheticScene(Rays.cat(parts), torch.cat(colours), height, width, view, test_view=view // 2)
+
+
+def ndc_scene_info(num_images: int) -> SceneInfo:
+    return SceneInfo(ndc=True, near=0.0, far=1.0, ndc_near=1.0,
+                     scene_bbox=((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)), num_images=num_images)
+
+
+def psnr(a: Tensor, b: Tensor) -> float:
+    mse = float((a - b).square().mean())
+    return -10.0 * math.log10(max(mse, 1e-12))
+
+
+def make_optimizer(model: GridBackbone) -> torch.optim.Optimizer:
+    lrs = model.default_lrs()
+    groups = [{"params": p, "lr": lrs[name], "name": name} for name, p in model.param_groups().items()]
+    return torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15)
+
+
+def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval_every: int,
+        seed: int = 0, log=print) -> list[dict]:
+    """Train on random rays of the training views; returns the (step, seconds, psnr, stats) log."""
+    gen = torch.Generator().manual_seed(seed)
+    test = scene.view_slice(scene.test_view)
+    train_idx = torch.cat([torch.arange(scene.rgb.shape[0])[scene.view_slice(v)]
+                           for v in range(scene.num_views) if v != scene.test_view])
+    opt = make_optimizer(model)
+    history, train_s = [], 0.0
+    for step in range(steps + 1):
+        if step % eval_every == 0 or step == steps:
+            out = model.render_rays_chunked(scene.rays[test], chunk=8192)
+            rec = {"step": step, "train_s": round(train_s, 2), "psnr": round(psnr(out.rgb, scene.rgb[test]), 2),
+                   "field_evals_per_ray": round(out.stats["field_evals_per_ray"], 1),
+                   "color_evals_per_ray": round(out.stats["color_evals_per_ray"], 1),
+                   "occupied": round(out.stats["occupied_fraction"], 3)}
+            history.append(rec)
+            log(json.dumps(rec))
+        if step == steps:
+            break
+        t0 = time.perf_counter()
+        model.on_train_step(step)
+        sel = train_idx[torch.randint(len(train_idx), (batch,), generator=gen)]
+        out = model(scene.rays[sel], training=True)
+        loss = (out.rgb - scene.rgb[sel]).square().mean()
+        for v in model.extra_losses(out, {}, step=step).values():
+            loss = loss + v
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        train_s += time.perf_counter() - t0
+    return history
+
+
+def bench(model: GridBackbone, scene: SyntheticScene, repeats: int = 10) -> dict:
+    """Median forward+backward ms for 1024 random rays and a 48x48 patch (2304 rays)."""
+    res = {}
+    model.field.set_level(model.field.max_level)  # time the final (most expensive) resolution
+    hw = scene.height * scene.width
+    for name, n in (("rays_1024", 1024), ("patch_48x48", 2304)):
+        times = []
+        for r in range(repeats + 2):
+            sel = torch.randint(hw, (n,)) if name == "rays_1024" else _patch_index(scene, 48)
+            rays = scene.rays[sel]
+            t0 = time.perf_counter()
+            out = model(rays, training=True)
+            loss = (out.rgb - scene.rgb[sel]).square().mean()
+            for v in model.extra_losses(out, {}, step=0).values():
+                loss = loss + v
+            loss.backward()
+            if r >= 2:
+                times.append((time.perf_counter() - t0) * 1e3)
+            model.zero_grad(set_to_none=True)
+        res[name + "_ms"] = round(sorted(times)[len(times) // 2], 1)
+        res[name + "_field_evals_per_ray"] = round(out.stats["field_evals_per_ray"], 1)
+    return res
+
+
+def _patch_index(scene: SyntheticScene, p: int) -> Tensor:
+    y0 = int(torch.randint(scene.height - p + 1, ()))
+    x0 = int(torch.randint(scene.width - p + 1, ()))
+    ys, xs = torch.meshgrid(torch.arange(y0, y0 + p), torch.arange(x0, x0 + p), indexing="ij")
+    return (ys * scene.width + xs).reshape(-1)
+
+
+def main(argv: list[str] | None = None) -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=1500)
+    ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--eval-every", type=int, default=250)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--bench", action="store_true", help="time forward+backward instead of fitting")
+    ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
+                    help="constructor overrides, values as JSON (e.g. num_samples=24)")
+    args = ap.parse_args(argv)
+    torch.set_num_threads(args.threads)
+    torch.manual_seed(args.seed)
+    kwargs = {k: json.loads(v) for k, v in (s.split("=", 1) for s in args.set)}
+    scene = make_scene()
+    model = GridBackbone(scene_info=ndc_scene_info(scene.num_views), **kwargs)
+    if args.bench:
+        print(json.dumps(bench(model, scene)))
+        return
+    fit(model, scene, args.steps, args.batch, args.eval_every, seed=args.seed)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,35 @@
+"""Shared CLI plumbing: plugin search path, one-line user errors, exit codes."""
+
+from __future__ import annotations
+
+import functools
+import sys
+from typing import Callable, TypeVar
+
+from dofnerf.errors import USER_ERROR_EXIT_CODE, DofnerfError
+
+F = TypeVar("F", bound=Callable)
+
+
+def user_errors_exit(func: F) -> F:
+    """Run ``func``; a DofnerfError becomes one ``error: ...`` line on stderr and exit status 2."""
+
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        try:
+            return func(*args, **kwargs)
+        except DofnerfError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            sys.exit(USER_ERROR_EXIT_CODE)
+        except KeyboardInterrupt:
+            print("interrupted", file=sys.stderr)
+            sys.exit(130)
+
+    return wrapper  # type: ignore[return-value]
+
+
+def prepare_hydra() -> None:
+    """Register the plugin search path before Hydra composes anything."""
+    from dofnerf.plugins import register_search_path_plugin
+
+    register_search_path_plugin()

@@ -1,0 +1,38 @@
+"""``dofnerf-train``: train NeRF or DoF-NeRF on the configured scene (default: the built-in scene).
+
+Examples::
+
+    dofnerf-train                                  # DoF-NeRF, built-in 'cards' scene, profile=cpu
+    dofnerf-train method=nerf profile=smoke        # the baseline, seconds
+    dofnerf-train -m method=nerf,dof data.scene=cards,deep   # a sweep (Hydra multirun)
+"""
+
+from __future__ import annotations
+
+import hydra
+from omegaconf import DictConfig
+
+from dofnerf.cli._common import prepare_hydra, user_errors_exit
+
+
+@hydra.main(config_path="../conf", config_name="train", version_base="1.3")
+@user_errors_exit
+def _app(cfg: DictConfig) -> None:
+    from dofnerf.lit.run import train_run
+
+    metrics = train_run(cfg)
+    m = metrics["metrics"]
+    lpips = "n/a" if m["lpips"] is None else f"{m['lpips']:.4f}"
+    print(
+        f"done: {metrics['identity']['method']} on {metrics['identity']['scene']}: "
+        f"PSNR {m['psnr']:.3f}  SSIM {m['ssim']:.4f}  LPIPS {lpips}  -> {metrics['identity']['run_dir']}"
+    )
+
+
+def main() -> None:
+    prepare_hydra()
+    _app()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,9 @@
+# The LLFF layout (one images_<factor>/ folder): the paper's synthetic protocol and all-in-focus inputs.
+kind: folder
+scene: ???
+root: ${oc.env:DOFNERF_DATA,???}
+layout: llff
+factor: 8            # 4032x3024 / 8 = 504x378, the paper's resolution
+holdout: 8
+train_mix: f11
+ndc: true

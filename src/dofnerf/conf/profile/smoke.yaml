@@ -1,0 +1,19 @@
+# @package _global_
+# Seconds, for tests: both phases, a few steps each.
+train:
+  steps: 12
+  pretrain_steps: 6
+  batch_rays: 64
+  patch_size: 8
+  anchor_stride: 8
+  lr_decay_steps: 100
+eval:
+  curve_every: 6
+  chunk_rays: 4096
+checkpoint:
+  every_steps: 4
+data:
+  width: 32
+  height: 24
+  num_views: 8
+  holdout: 4

@@ -1,0 +1,63 @@
+# dofnerf-train: the root config. Every swappable part is a config group; see README.md for the
+# table -> command map. Override anything on the command line, e.g.
+#   dofnerf-train method=nerf profile=smoke data.scene=deep
+defaults:
+  - _self_
+  - data: builtin
+  - backbone: nerf
+  - method: dof
+  - lens: learn_both
+  - profile: cpu
+  # per-backbone settings of a profile (sample counts, widths): backbone_profile/<backbone>_<profile>.yaml
+  - optional backbone_profile: ${backbone}_${profile}
+  - trainer: default
+  - launcher: sequential
+  - experiment: null
+
+seed: 0
+# Where runs go. A run's folder is deterministic (scene, method, backbone, lens row, seed) so a rerun
+# of a finished cell is skipped and an interrupted one resumes.
+output_root: runs
+run_name: ${hydra:runtime.choices.data}-${data.scene}/${hydra:runtime.choices.method}-${hydra:runtime.choices.backbone}-${hydra:runtime.choices.lens}-${hydra:runtime.choices.profile}-s${seed}
+# resume=true continues from <run_dir>/checkpoints/last.ckpt; or give a checkpoint path.
+resume: true
+# Re-run even if metrics.json says the run finished.
+force: false
+# torch threads (CPU); null = torch's default. Two processes training at once on 2 cores halve both.
+threads: null
+
+train:
+  steps: ???            # total optimisation steps (both phases)
+  pretrain_steps: ???   # phase 1 (random rays, no scatter); the joint phase runs from here to `steps`
+  batch_rays: 1024      # rays per phase-1 step
+  patch_size: 48        # N_patch: phase-2 patch side in pixels (one patch of one image per step)
+  anchor_stride: 16     # N_anchor: distance between patch anchors in pixels
+  anchor_mode: topleft  # topleft (released code) | center (paper's wording)
+  lr: 5.0e-4            # field learning rate (NeRF: 5e-4)
+  joint_lr: 2.0e-4      # field lr at the start of the joint phase (released trainer: 2e-4); null = keep lr
+  lr_decay_steps: 250000
+  lr_decay_factor: 0.1  # lr * factor ** (step / lr_decay_steps), the counter is not reset at the phase switch
+  grad_clip: null
+  precision: 32-true
+
+eval:
+  lpips_net: alex       # alex | vgg; LPIPS is null (with a notice) when the ImageNet weights are not cached
+  chunk_rays: 8192
+  curve_every: 250      # steps between speed-vs-error points (PSNR on `curve_views` test views)
+  curve_views: 1
+  preview_every: ${eval.curve_every}
+
+checkpoint:
+  every_steps: 500
+
+watchdog:
+  enabled: true
+
+hydra:
+  run:
+    dir: ${output_root}/${run_name}
+  sweep:
+    dir: ${output_root}/multirun
+    subdir: ${run_name}
+  job:
+    chdir: false

@@ -1,0 +1,163 @@
+"""Config helpers: the one ``instantiate`` route, composition for tests and tools, and validation.
+
+Every object built from config goes through :func:`instantiate`, so that a bad ``_target_`` or a bad
+keyword becomes one :class:`~dofnerf.errors.ConfigError` naming the config key, never a traceback.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+from pathlib import Path
+from typing import Any, Iterable, Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+from dofnerf.errors import ConfigError
+
+CONF_DIR = Path(__file__).resolve().parent / "conf"
+
+
+def instantiate(node: Any, key: str, **kwargs: Any) -> Any:
+    """``hydra.utils.instantiate(node, **kwargs)`` with errors reported against config ``key``."""
+    from hydra.errors import InstantiationException
+    from hydra.utils import instantiate as hydra_instantiate
+
+    if node is None or (isinstance(node, DictConfig) and "_target_" not in node):
+        raise ConfigError(f"config key '{key}' has no _target_; expected a config with _target_: <class>")
+    target = node.get("_target_") if isinstance(node, DictConfig) else node
+    try:
+        # objects in kwargs (dataclasses, tensors) are passed as they are, not merged into the config
+        factory = hydra_instantiate(node, _partial_=True, _convert_="all")
+    except InstantiationException as exc:
+        cause = exc.__cause__ or exc
+        raise ConfigError(f"cannot build '{key}' ({target}): {cause}") from None
+    try:
+        return factory(**kwargs)
+    except TypeError as exc:
+        raise ConfigError(f"cannot build '{key}' ({target}): {exc}") from None
+
+
+def compose(overrides: Sequence[str] = (), config_name: str = "train") -> DictConfig:
+    """Compose a config the way the CLI does (plugin search path included), for tests and tools.
+
+    ``hydra:`` interpolations (run dir, group choices) are resolved as in a real run.
+    """
+    from hydra import compose as hydra_compose
+    from hydra import initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    from dofnerf.plugins import register_search_path_plugin
+
+    register_search_path_plugin()
+    GlobalHydra.instance().clear()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = hydra_compose(config_name=config_name, overrides=list(overrides), return_hydra_config=True)
+    from hydra.core.hydra_config import HydraConfig
+
+    HydraConfig.instance().set_config(cfg)
+    GlobalHydra.instance().clear()
+    return cfg
+
+
+def group_choice(cfg: DictConfig, group: str, default: str = "?") -> str:
+    """The option chosen for config group ``group`` (from Hydra's runtime choices)."""
+    try:
+        choices = cfg.hydra.runtime.choices
+    except Exception:  # noqa: BLE001 - not composed through Hydra
+        try:
+            from hydra.core.hydra_config import HydraConfig
+
+            choices = HydraConfig.get().runtime.choices
+        except Exception:  # noqa: BLE001
+            return default
+    return str(choices.get(group, default))
+
+
+def config_hash(cfg: DictConfig) -> str:
+    """Short sha256 of the resolved config without the ``hydra`` node (the run's identity)."""
+    container = OmegaConf.to_container(cfg, resolve=True)
+    if isinstance(container, dict):
+        container.pop("hydra", None)
+    text = json.dumps(container, sort_keys=True, default=str)
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+# ---------------------------------------------------------------------------------------------------
+# validation: every number that cannot work stops before any work, naming the key
+
+
+def _get(cfg: DictConfig, key: str) -> Any:
+    value = OmegaConf.select(cfg, key, throw_on_missing=False)
+    return value
+
+
+def require_positive_int(cfg: DictConfig, key: str, *, allow_zero: bool = False) -> int:
+    value = _get(cfg, key)
+    ok = isinstance(value, int) and not isinstance(value, bool) and (value >= 0 if allow_zero else value > 0)
+    if not ok:
+        bound = "a non-negative" if allow_zero else "a positive"
+        raise ConfigError(f"{key}={value!r}: expected {bound} integer")
+    return int(value)
+
+
+def require_positive_float(cfg: DictConfig, key: str, *, allow_zero: bool = False, allow_none: bool = False) -> Any:
+    value = _get(cfg, key)
+    if value is None and allow_none:
+        return None
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{key}={value!r}: expected a number") from None
+    if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
+        bound = "a non-negative" if allow_zero else "a positive"
+        raise ConfigError(f"{key}={value!r}: expected {bound} finite number")
+    return number
+
+
+def require_choice(cfg: DictConfig, key: str, choices: Iterable[str]) -> str:
+    value = _get(cfg, key)
+    choices = list(choices)
+    if value not in choices:
+        raise ConfigError(f"{key}={value!r}: expected one of {', '.join(map(str, choices))}")
+    return str(value)
+
+
+def validate_train_config(cfg: DictConfig) -> None:
+    """Check every training number before any work; raise ConfigError naming the key."""
+    missing = [k for k in ("train.steps", "train.pretrain_steps") if OmegaConf.is_missing(cfg, k)]
+    if missing:
+        raise ConfigError(f"{missing[0]} is not set; choose a profile (profile=cpu|smoke|paper) or set it")
+    steps = require_positive_int(cfg, "train.steps")
+    pretrain = require_positive_int(cfg, "train.pretrain_steps", allow_zero=True)
+    if pretrain > steps:
+        raise ConfigError(f"train.pretrain_steps={pretrain} exceeds train.steps={steps}")
+    require_positive_int(cfg, "train.batch_rays")
+    require_positive_int(cfg, "train.patch_size")
+    require_positive_int(cfg, "train.anchor_stride")
+    require_choice(cfg, "train.anchor_mode", ["topleft", "center"])
+    require_positive_float(cfg, "train.lr")
+    require_positive_float(cfg, "train.joint_lr", allow_none=True)
+    require_positive_int(cfg, "train.lr_decay_steps")
+    require_positive_float(cfg, "train.lr_decay_factor")
+    require_positive_float(cfg, "train.grad_clip", allow_none=True)
+    require_positive_int(cfg, "eval.chunk_rays")
+    require_positive_int(cfg, "eval.curve_every")
+    require_positive_int(cfg, "eval.curve_views", allow_zero=True)
+    require_positive_int(cfg, "checkpoint.every_steps")
+    require_choice(cfg, "eval.lpips_net", ["alex", "vgg"])
+    require_positive_int(cfg, "data.holdout")
+    require_positive_int(cfg, "data.factor")
+    require_choice(cfg, "data.train_mix", ["alternate", "f4_obj", "f4_bak", "f11"])
+    if cfg.data.kind == "builtin":
+        for key in ("data.width", "data.height", "data.num_views"):
+            require_positive_int(cfg, key)
+    if cfg.method.dof:
+        require_positive_float(cfg, "method.gamma")
+        require_choice(cfg, "method.units", ["physical", "legacy"])
+        require_positive_float(cfg, "method.in_focus_radius_px", allow_zero=True)
+        require_positive_float(cfg, "lens.lr")
+        require_positive_float(cfg, "lens.init_K", allow_zero=True)
+        require_positive_float(cfg, "lens.init_focus_disparity")
+        require_choice(cfg, "lens.init", ["data", "constant"])

@@ -1,0 +1,59 @@
+"""Build a scene from the ``data`` config group (built-in scene or a folder on disk)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any, Mapping
+
+from dofnerf.data.scene import SceneData
+from dofnerf.errors import ConfigError, DataError
+
+
+def scene_folder(data: Mapping[str, Any]) -> Path:
+    """The folder of the configured scene; built-in scenes are generated into the cache once."""
+    kind = data.get("kind")
+    if kind == "builtin":
+        from dofnerf.data.scenes import builtin_scene_path
+
+        return Path(
+            builtin_scene_path(
+                str(data["scene"]),
+                width=int(data["width"]),
+                height=int(data["height"]),
+                num_views=int(data["num_views"]),
+                seed=int(data.get("scene_seed", 0)),
+            )
+        )
+    if kind == "folder":
+        root = data.get("root")
+        if root in (None, "", "???"):
+            raise ConfigError(
+                "data.root is not set: point it at the folder that holds your scenes "
+                "(data.root=/path/to/dataset, or export DOFNERF_DATA=/path/to/dataset)"
+            )
+        folder = Path(str(root)).expanduser() / str(data["scene"])
+        if not folder.is_dir():
+            raise DataError(f"{folder}: scene folder not found (data.root={root}, data.scene={data['scene']})")
+        return folder
+    if kind == "path":
+        folder = Path(str(data["root"])).expanduser()
+        if not folder.is_dir():
+            raise DataError(f"{folder}: scene folder not found (data.root)")
+        return folder
+    raise ConfigError(f"data.kind={kind!r}: expected builtin, folder or path")
+
+
+def load_scene_from_config(data: Mapping[str, Any]) -> SceneData:
+    """Load the configured scene into working units (see :func:`dofnerf.data.llff.load_scene`)."""
+    from dofnerf.data.llff import load_scene
+
+    folder = scene_folder(data)
+    return load_scene(
+        folder,
+        layout=str(data.get("layout", "triplet")),
+        factor=int(data.get("factor", 1)),
+        holdout=int(data.get("holdout", 8)),
+        train_mix=str(data.get("train_mix", "alternate")),
+        ndc=bool(data.get("ndc", True)),
+        name=str(data["scene"]),
+    )

@@ -1,0 +1,228 @@
+"""Monte-Carlo thin-lens and anti-aliased pinhole rendering of a :class:`CompiledScene`.
+
+Camera model (OpenGL camera-to-world ``c2w`` (3, 4), columns [right, up, backwards, centre]): pinhole
+intrinsics with focal length ``focal_px`` and the principal point at the image centre; pixel (row i,
+column j) covers x in [j, j + 1), y in [i, i + 1) with y pointing down. The camera-frame direction of
+image point (x, y) is ((x - W/2) / f, -(y - H/2) / f, -1).
+
+Thin lens (aperture diameter D, focus distance F along the optical axis): the image point (x, y) is
+the image of the focus-plane point P = F * direction; a lens sample l on the disk of radius D/2 (in
+the camera's x-y plane) gives the ray l -> P. A point at depth z is then spread into a disc of radius
+``K * |1/z - 1/F|`` pixels with ``K = focal_px * D / 2`` around its pinhole projection.
+
+Every pixel averages ``samples`` rays in *linear* radiance; the rays use stratified pixel positions
+(a box pixel filter, i.e. anti-aliasing) and stratified lens positions (a jittered grid mapped to the
+disk by the concentric map), with the two strata paired by a random permutation per pixel. The
+pinhole render is the same with D = 0.
+
+Determinism: random numbers come from a generator seeded per (seed, chunk); pixel sums are taken in
+float64 over a fixed sample order, so the result does not depend on the number of torch threads.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from dofnerf.data.scenes.geometry import CompiledScene
+
+RAYS_PER_CHUNK = 1 << 16
+"""Rays traced per vectorised batch (bounds peak memory at a few tens of MB)."""
+
+
+@dataclass(frozen=True)
+class Camera:
+    """A pinhole camera: ``c2w`` (3, 4) OpenGL camera-to-world as nested tuples, size in pixels."""
+
+    c2w: tuple
+    focal_px: float
+    width: int
+    height: int
+
+    def c2w_array(self) -> np.ndarray:
+        return np.asarray(self.c2w, dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class ThinLens:
+    """Aperture diameter D (scene units) and focus distance F (scene units, along the optical axis)."""
+
+    aperture_diameter: float
+    focus_distance: float
+
+    def coc_slope_px(self, focal_px: float) -> float:
+        """K = focal_px * D / 2: signed CoC radius in pixels per unit of inverse depth."""
+        return focal_px * self.aperture_diameter / 2.0
+
+
+def stratified_unit_square(num_pixels: int, samples: int, generator: torch.Generator) -> Tensor:
+    """Stratified points in [0, 1)^2, a fresh jitter per pixel.
+
+    A jittered n x n grid when ``samples`` = n^2, otherwise a Latin hypercube (stratified per axis).
+
+    Returns:
+        (num_pixels, samples, 2) float64.
+    """
+    n = math.isqrt(samples)
+    jitter = torch.rand((num_pixels, samples, 2), generator=generator, dtype=torch.float64)
+    if n * n == samples:
+        cells = torch.arange(samples, dtype=torch.float64)
+        cell_xy = torch.stack([cells % n, torch.div(cells, n, rounding_mode="floor")], dim=-1)
+        return (cell_xy[None] + jitter) / n
+    perm_x = torch.argsort(torch.rand((num_pixels, samples), generator=generator), dim=1).to(torch.float64)
+    perm_y = torch.argsort(torch.rand((num_pixels, samples), generator=generator), dim=1).to(torch.float64)
+    return (torch.stack([perm_x, perm_y], dim=-1) + jitter) / samples
+
+
+def concentric_disk(square: Tensor) -> Tensor:
+    """Shirley-Chiu concentric map of [0, 1)^2 onto the unit disk (area-preserving, keeps strata).
+
+    Args:
+        square: (..., 2). Returns: (..., 2) points with norm <= 1.
+    """
+    a = 2.0 * square[..., 0] - 1.0
+    b = 2.0 * square[..., 1] - 1.0
+    use_a = a.abs() > b.abs()
+    # where both are 0 the radius is 0 and the angle does not matter (no division happens)
+    safe_a = torch.where(a == 0, torch.ones_like(a), a)
+    safe_b = torch.where(b == 0, torch.ones_like(b), b)
+    radius = torch.where(use_a, a, b)
+    angle = torch.where(use_a, (math.pi / 4) * (b / safe_a), (math.pi / 2) - (math.pi / 4) * (a / safe_b))
+    return torch.stack([radius * torch.cos(angle), radius * torch.sin(angle)], dim=-1)
+
+
+def _camera_rays(camera: Camera, pixel_xy: Tensor, lens_xy: Tensor | None, lens: ThinLens | None) -> tuple[Tensor, Tensor]:
+    """World rays for image points (R, 2) (x right, y down, pixels) and lens points (R, 2) on the unit disk.
+
+    Returns origins (R, 3), directions (R, 3) float32 (camera-frame z component of direction: -1 for
+    pinhole rays, -F for thin-lens rays).
+    """
+    c2w = torch.from_numpy(camera.c2w_array())
+    w, h, f = camera.width, camera.height, camera.focal_px
+    dir_cam = torch.stack(
+        [(pixel_xy[:, 0] - w / 2.0) / f, -(pixel_xy[:, 1] - h / 2.0) / f, -torch.ones_like(pixel_xy[:, 0])], dim=-1
+    )
+    origin_cam = torch.zeros_like(dir_cam)
+    if lens is not None and lens.aperture_diameter > 0:
+        focus_point = dir_cam * lens.focus_distance
+        origin_cam = torch.cat([lens_xy * (lens.aperture_diameter / 2.0), torch.zeros_like(lens_xy[:, :1])], dim=-1)
+        dir_cam = focus_point - origin_cam
+    origins = origin_cam @ c2w[:, :3].T + c2w[:, 3]
+    directions = dir_cam @ c2w[:, :3].T
+    return origins.float(), directions.float()
+
+
+def render(
+    scene: CompiledScene,
+    camera: Camera,
+    lens: ThinLens | None,
+    samples: int,
+    seed: int,
+    pixel_ids: Tensor | None = None,
+    return_variance: bool = False,
+) -> Tensor | tuple[Tensor, Tensor]:
+    """Monte-Carlo render in linear radiance.
+
+    Args:
+        scene: what to render. camera: where from. lens: thin lens, or None (or D = 0) for a pinhole.
+        samples: rays per pixel (stratified pixel and lens positions).
+        seed: random seed (the same seed gives the same image).
+        pixel_ids: optional (P,) flat pixel indices (row * W + col) to render; default all.
+        return_variance: also return the per-pixel sample variance of the radiance (same shape).
+    Returns:
+        (H, W, 3) float32 linear radiance, or (P, 3) when ``pixel_ids`` is given.
+    """
+    if samples < 1:
+        raise ValueError(f"samples={samples} must be >= 1")
+    h, w = camera.height, camera.width
+    ids = torch.arange(h * w) if pixel_ids is None else pixel_ids.long()
+    out = torch.empty((ids.numel(), 3), dtype=torch.float32)
+    var = torch.empty((ids.numel(), 3), dtype=torch.float32) if return_variance else None
+    per_chunk = max(1, RAYS_PER_CHUNK // samples)
+    for chunk, start in enumerate(range(0, ids.numel(), per_chunk)):
+        sel = ids[start : start + per_chunk]
+        p = sel.numel()
+        gen = torch.Generator().manual_seed(int(seed) * 1_000_003 + chunk)
+        sub = stratified_unit_square(p, samples, gen)  # (p, S, 2) pixel positions
+        lens_sq = stratified_unit_square(p, samples, gen)
+        pairing = torch.argsort(torch.rand((p, samples), generator=gen), dim=1)
+        lens_sq = torch.gather(lens_sq, 1, pairing[..., None].expand(p, samples, 2))
+        base = torch.stack([(sel % w).to(torch.float64), torch.div(sel, w, rounding_mode="floor").to(torch.float64)], -1)
+        pixel_xy = (base[:, None, :] + sub).reshape(-1, 2)
+        lens_xy = concentric_disk(lens_sq).reshape(-1, 2)
+        origins, directions = _camera_rays(camera, pixel_xy, lens_xy, lens)
+        _, _, radiance = scene.trace(origins, directions)
+        rad = radiance.double().reshape(p, samples, 3)
+        mean = rad.sum(1) / samples
+        out[start : start + p] = mean.float()
+        if var is not None:
+            var[start : start + p] = (((rad - mean[:, None]) ** 2).sum(1) / max(samples - 1, 1)).float()
+    if pixel_ids is None:
+        out = out.reshape(h, w, 3)
+        var = None if var is None else var.reshape(h, w, 3)
+    return (out, var) if return_variance else out
+
+
+PILOT_SAMPLES = 64
+"""Rays per pixel of the first pass of :func:`render_adaptive` (an 8 x 8 stratified grid)."""
+PILOT_NOISE_TOLERANCE = 0.5 / 255.0
+"""Pixels whose estimated sRGB error after the pilot pass exceeds this are re-rendered with the full
+sample count. The estimate (i.i.d. standard error, sample std / sqrt(n)) over-states the error of
+stratified sampling, so pixels that pass are below this figure."""
+
+
+def srgb_slope(linear: Tensor) -> Tensor:
+    """d sRGB / d linear at ``linear`` (clipped: 0 above 1 is not used, the slope at 1 is kept)."""
+    x = linear.clamp(0.0031308, 1.0)
+    return torch.where(linear <= 0.0031308, torch.full_like(x, 12.92), (1.055 / 2.4) * x ** (1.0 / 2.4 - 1.0))
+
+
+def render_adaptive(
+    scene: CompiledScene,
+    camera: Camera,
+    lens: ThinLens | None,
+    samples: int,
+    seed: int,
+    pilot_samples: int = PILOT_SAMPLES,
+    noise_tolerance: float = PILOT_NOISE_TOLERANCE,
+) -> tuple[Tensor, float]:
+    """Two-pass render: ``pilot_samples`` rays everywhere, then ``samples`` fresh rays where it is noisy.
+
+    Re-rendered pixels use only their second-pass samples (an independent stratified set), so every
+    pixel is an unbiased estimate. With ``samples <= pilot_samples`` this is :func:`render`.
+
+    Returns:
+        (H, W, 3) float32 linear radiance, and the fraction of pixels that were re-rendered.
+    """
+    if samples <= pilot_samples:
+        return render(scene, camera, lens, samples, seed), 0.0
+    mean, var = render(scene, camera, lens, pilot_samples, seed, return_variance=True)
+    std_error_srgb = srgb_slope(mean) * torch.sqrt(var / pilot_samples)
+    noisy = (std_error_srgb.amax(-1) > noise_tolerance).reshape(-1).nonzero().squeeze(1)
+    flat = mean.reshape(-1, 3).clone()
+    if noisy.numel():
+        flat[noisy] = render(scene, camera, lens, samples, seed + 7_919, pixel_ids=noisy)
+    return flat.reshape(mean.shape), float(noisy.numel()) / float(flat.shape[0])
+
+
+def render_depth(scene: CompiledScene, camera: Camera) -> Tensor:
+    """Pinhole depth map: z along the optical axis of the nearest hit through each pixel centre.
+
+    Returns:
+        (H, W) float32 (inf where no surface is hit).
+    """
+    h, w = camera.height, camera.width
+    jj, ii = torch.meshgrid(torch.arange(w, dtype=torch.float64), torch.arange(h, dtype=torch.float64), indexing="xy")
+    pixel_xy = torch.stack([jj.reshape(-1) + 0.5, ii.reshape(-1) + 0.5], -1)
+    origins, directions = _camera_rays(camera, pixel_xy, None, None)
+    back = torch.from_numpy(camera.c2w_array()[:, 2]).float()
+    depth = torch.empty(h * w, dtype=torch.float32)
+    for start in range(0, h * w, RAYS_PER_CHUNK):
+        o, d = origins[start : start + RAYS_PER_CHUNK], directions[start : start + RAYS_PER_CHUNK]
+        t, _, _ = scene.trace(o, d)
+        depth[start : start + RAYS_PER_CHUNK] = t * (-(d @ back))
+    return depth.reshape(h, w)

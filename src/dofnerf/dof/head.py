@@ -1,0 +1,98 @@
+"""The scatter head: defocus radius from the rendered disparity, then Algorithm 1.
+
+``S = K_i * (disparity - focus_disparity_i)`` (pixels, signed) for the patch of image i, then
+``ops.scatter_defocus``. Applied to every supervised colour of the backbone (fine and coarse), always
+with the *final* disparity, as the authors do for the coarse network.
+"""
+
+from __future__ import annotations
+
+from typing import Mapping
+
+import torch
+from torch import Tensor
+
+from dofnerf.dof.lens import LEGACY_K_FACTOR, legacy_disparity
+from dofnerf.ops.optics import defocus_radius
+from dofnerf.ops.scatter import scatter_defocus
+
+
+def lens_disparity(disparity: Tensor, *, units: str, ndc_near: float = 1.0) -> Tensor:
+    """The disparity the lens model works in: physical (unchanged) or the released code's legacy units.
+
+    Args:
+        disparity: (...) metric inverse depth, working units (NDC: (1 - t) / ndc_near).
+        units: "physical" | "legacy".
+    """
+    if units == "physical":
+        return disparity
+    if units == "legacy":
+        t_ndc = 1.0 - disparity * ndc_near
+        return legacy_disparity(t_ndc)
+    raise ValueError(f"units must be 'physical' or 'legacy', got {units!r}")
+
+
+def k_factor_for_units(units: str) -> float:
+    """Multiplier of the learned aperture: 1 (physical) or 10 (legacy, as the released trainer)."""
+    return LEGACY_K_FACTOR if units == "legacy" else 1.0
+
+
+class ScatterHead:
+    """Blur the rendered patch(es) of one or more images with their lens.
+
+    Args:
+        gamma: gamma of Algorithm 1 (released trainer: 2).
+        units: "physical" or "legacy" (see :func:`lens_disparity`).
+        scatter_coarse: also scatter keys other than "rgb" (e.g. "coarse_rgb").
+        in_focus_radius_px: a patch whose largest |S| is below this is returned unblurred (an image
+            whose aperture collapsed to in-focus costs no scatter).
+        ndc_near: NDC near plane, for legacy units.
+    """
+
+    def __init__(
+        self,
+        *,
+        gamma: float = 2.0,
+        units: str = "physical",
+        scatter_coarse: bool = True,
+        in_focus_radius_px: float = 0.05,
+        ndc_near: float = 1.0,
+        blades: int | None = None,
+        rotation: float = 0.0,
+    ) -> None:
+        self.gamma = float(gamma)
+        self.units = units
+        self.scatter_coarse = bool(scatter_coarse)
+        self.in_focus_radius_px = float(in_focus_radius_px)
+        self.ndc_near = float(ndc_near)
+        self.blades = blades
+        self.rotation = float(rotation)
+        lens_disparity(torch.zeros(1), units=units)  # validates units
+
+    def radius(self, disparity: Tensor, K: Tensor, focus_disparity: Tensor) -> Tensor:
+        """Signed defocus radius. disparity (B, H, W); K, focus_disparity (B,) -> (B, H, W) pixels."""
+        d = lens_disparity(disparity, units=self.units, ndc_near=self.ndc_near)
+        return defocus_radius(d, K, focus_disparity)
+
+    def __call__(
+        self, colours: Mapping[str, Tensor], disparity: Tensor, K: Tensor, focus_disparity: Tensor
+    ) -> tuple[dict[str, Tensor], Tensor, bool]:
+        """Scatter each colour.
+
+        Args:
+            colours: name -> (B, H, W, 3) rendered colours (e.g. "rgb", "coarse_rgb").
+            disparity: (B, H, W) the final rendered disparity.
+            K, focus_disparity: (B,) lens of each patch's image.
+        Returns:
+            (name -> (B, H, W, 3) blurred colours, the (B, H, W) radius used, whether scatter ran).
+        """
+        radius = self.radius(disparity, K, focus_disparity)
+        if float(radius.detach().abs().max()) < self.in_focus_radius_px:
+            return dict(colours), radius, False
+        out = {}
+        for name, colour in colours.items():
+            if name != "rgb" and not self.scatter_coarse:
+                out[name] = colour
+                continue
+            out[name] = scatter_defocus(colour, radius, gamma=self.gamma, blades=self.blades, rotation=self.rotation)
+        return out, radius, True

@@ -1,0 +1,85 @@
+"""Data-driven lens initialisation (run once, at the start of the joint phase).
+
+The radius |K (d - d_F)| is symmetric about d_F, so a focus on the wrong side of the scene explains a
+blurred background almost as well; with every image initialised to the same constants about a third of
+the background-focused images settle on a foreground-side focus (REFERENCE_NOTES.md, "Lens
+identifiability"). Instead, for every training image, a grid search over (K, focus disparity) picks the
+pair whose scatter of patches rendered by the pretrained field best explains the observed patches.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from dofnerf.ops.scatter import scatter_defocus
+
+#: Largest defocus radius (pixels) the K candidates reach over the rendered disparity range, as a
+#: fraction of the patch side: a radius beyond a quarter of the patch is not identifiable from it.
+MAX_RADIUS_FRACTION_OF_PATCH = 0.25
+#: Smallest disparity range (working units) used to scale the K candidates; guards a division by a
+#: zero range on a flat (single-depth) patch set.
+MIN_DISPARITY_RANGE = 1e-3
+
+
+def candidate_grid(
+    disparity: Tensor, patch_size: int, *, num_K: int = 10, num_focus: int = 11
+) -> tuple[Tensor, Tensor]:
+    """Candidate K values (0 and a geometric ladder) and focus disparities (quantiles of ``disparity``).
+
+    Args:
+        disparity: (...) rendered disparities of one image's patches.
+        patch_size: patch side in pixels.
+    Returns:
+        K candidates (num_K,) and focus-disparity candidates (num_focus,).
+    """
+    flat = disparity.detach().flatten().float()
+    lo, hi = torch.quantile(flat, 0.01), torch.quantile(flat, 0.99)
+    span = torch.clamp(hi - lo, min=MIN_DISPARITY_RANGE)
+    k_max = MAX_RADIUS_FRACTION_OF_PATCH * patch_size / span
+    ladder = k_max * torch.pow(2.0, -torch.arange(num_K - 1, dtype=torch.float32).flip(0))
+    K = torch.cat([torch.zeros(1), ladder])
+    focus = torch.quantile(flat, torch.linspace(0.0, 1.0, num_focus)).clamp_min(1e-4)
+    return K, focus
+
+
+def grid_search_lens(
+    sharp: Tensor,
+    disparity: Tensor,
+    observed: Tensor,
+    K_candidates: Tensor,
+    focus_candidates: Tensor,
+    *,
+    gamma: float,
+    chunk: int = 64,
+) -> tuple[float, float, Tensor]:
+    """Best (K, focus disparity) for one image.
+
+    Args:
+        sharp: (M, P, P, 3) patches rendered by the field (no scatter).
+        disparity: (M, P, P) their rendered disparity.
+        observed: (M, P, P, 3) the training image's patches at the same places.
+        K_candidates: (A,), focus_candidates: (B,).
+        gamma: scatter gamma.
+    Returns:
+        (best K, best focus disparity, (A, B) table of mean squared errors).
+    """
+    M = sharp.shape[0]
+    A, B = K_candidates.numel(), focus_candidates.numel()
+    KK, FF = torch.meshgrid(K_candidates, focus_candidates, indexing="ij")
+    pairs = torch.stack([KK.flatten(), FF.flatten()], dim=1)  # (A*B, 2)
+    errors = torch.empty(A * B, dtype=torch.float64)
+    with torch.no_grad():
+        for start in range(0, A * B, chunk):
+            part = pairs[start : start + chunk]  # (c, 2)
+            c = part.shape[0]
+            radius = part[:, 0, None, None, None] * (disparity[None] - part[:, 1, None, None, None])  # (c, M, P, P)
+            blurred = scatter_defocus(
+                sharp[None].expand(c, *sharp.shape).reshape(c * M, *sharp.shape[1:]),
+                radius.reshape(c * M, *radius.shape[2:]),
+                gamma=gamma,
+            ).reshape(c, M, *sharp.shape[1:])
+            errors[start : start + c] = ((blurred - observed[None]) ** 2).mean(dim=(1, 2, 3, 4)).double()
+    table = errors.reshape(A, B)
+    best = int(torch.argmin(errors))
+    return float(pairs[best, 0]), float(pairs[best, 1]), table

@@ -1,0 +1,134 @@
+"""Per-image lens parameters: aperture slope K_i and focus disparity 1/F_i.
+
+Both are kept positive by a softplus parametrisation (raw -> log(1 + e^raw)): unlike the released
+code's ``relu(x) + 1e-5`` it cannot "die" at 0 (its gradient never vanishes exactly), and a parameter
+driven towards 0 stays finite and recoverable.
+
+Units ("physical", the default): K in pixels of signed CoC radius per unit of working-unit inverse
+depth, so that the defocus radius is ``S = K * (disparity - focus_disparity)`` with disparity the metric
+inverse depth the backbone renders (thin lens: K = focal_px * aperture_diameter / 2). "legacy" reproduces
+the released trainer: its disparity is ``(1 / t_ndc) / 5`` and its K is multiplied by 10
+(see :func:`legacy_disparity`).
+
+A frozen parameter (``learn_aperture=False`` / ``learn_focus=False``, the Table 6 ablations) is a buffer:
+excluded from the optimiser and unchanged by training.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+#: Smallest value the inverse softplus is asked to invert (values below are clamped to it). Guards
+#: log(expm1(0)) = -inf when a lens value is initialised at exactly 0 (K = 0: in focus).
+SOFTPLUS_INVERSE_MIN = 1e-6
+
+#: The released trainer multiplies its learned aperture by this factor ("legacy" units).
+LEGACY_K_FACTOR = 10.0
+#: The released trainer divides 1/t_ndc by this factor to get its "disparity" ("legacy" units).
+LEGACY_DISPARITY_DIVISOR = 5.0
+#: Smallest t_ndc that legacy_disparity divides by: guards 1/t at the near plane (t = 0).
+LEGACY_MIN_T_NDC = 1e-3
+
+
+def inverse_softplus(value: Tensor) -> Tensor:
+    """raw such that softplus(raw) == value (value clamped to >= SOFTPLUS_INVERSE_MIN); same shape."""
+    value = value.clamp_min(SOFTPLUS_INVERSE_MIN)
+    # log(expm1(v)) computed stably: for large v it is v + log(1 - e^-v).
+    return torch.where(value > 20.0, value + torch.log(-torch.expm1(-value)), torch.log(torch.expm1(value)))
+
+
+def legacy_disparity(t_ndc: Tensor) -> Tensor:
+    """The released trainer's depth unit: (1 / t_ndc) / 5, with t_ndc clamped at LEGACY_MIN_T_NDC. (N,) -> (N,)."""
+    return 1.0 / t_ndc.clamp_min(LEGACY_MIN_T_NDC) / LEGACY_DISPARITY_DIVISOR
+
+
+class LensParams(nn.Module):
+    """One aperture K_i and one focus disparity d_F,i per image (train and test views).
+
+    Args:
+        num_images: total number of images.
+        init_K: initial K (scalar or (num_images,) tensor), >= 0.
+        init_focus_disparity: initial focus disparity (scalar or (num_images,)), > 0.
+        learn_aperture, learn_focus: whether each is a learnable parameter or a frozen buffer.
+        k_factor: multiplies the softplus output (1 in physical units, 10 in legacy units).
+    """
+
+    def __init__(
+        self,
+        num_images: int,
+        init_K: float | Tensor = 0.5,
+        init_focus_disparity: float | Tensor = 0.5,
+        *,
+        learn_aperture: bool = True,
+        learn_focus: bool = True,
+        k_factor: float = 1.0,
+    ) -> None:
+        super().__init__()
+        if num_images <= 0:
+            raise ValueError(f"num_images must be positive, got {num_images}")
+        self.num_images = int(num_images)
+        self.learn_aperture = bool(learn_aperture)
+        self.learn_focus = bool(learn_focus)
+        self.k_factor = float(k_factor)
+        raw_K = inverse_softplus(self._full(init_K) / self.k_factor)
+        raw_focus = inverse_softplus(self._full(init_focus_disparity))
+        self._store("raw_K", raw_K, self.learn_aperture)
+        self._store("raw_focus", raw_focus, self.learn_focus)
+
+    def _full(self, value: float | Tensor) -> Tensor:
+        tensor = torch.as_tensor(value, dtype=torch.float32).flatten()
+        if tensor.numel() == 1:
+            tensor = tensor.expand(self.num_images)
+        if tensor.numel() != self.num_images:
+            raise ValueError(f"lens init has {tensor.numel()} values for {self.num_images} images")
+        if not torch.isfinite(tensor).all() or (tensor < 0).any():
+            raise ValueError("lens init values must be finite and non-negative")
+        return tensor.clone()
+
+    def _store(self, name: str, value: Tensor, learnable: bool) -> None:
+        if learnable:
+            self.register_parameter(name, nn.Parameter(value))
+        else:
+            self.register_buffer(name, value)
+
+    # ----------------------------------------------------------------------------------------------
+    def K(self, image_index: Tensor | int | None = None) -> Tensor:
+        """Aperture slope K (pixels per unit disparity) of the given images ((M,) or all (N,))."""
+        values = F.softplus(self.raw_K) * self.k_factor
+        return values if image_index is None else values[image_index]
+
+    def focus_disparity(self, image_index: Tensor | int | None = None) -> Tensor:
+        """Focus disparity 1/F (working units) of the given images ((M,) or all (N,))."""
+        values = F.softplus(self.raw_focus)
+        return values if image_index is None else values[image_index]
+
+    @torch.no_grad()
+    def set_values(self, image_index: Tensor, K: Tensor | None = None, focus_disparity: Tensor | None = None) -> None:
+        """Overwrite K and / or focus disparity of some images (data-driven initialisation).
+
+        A frozen parameter is never changed: values given for it are ignored.
+        """
+        if K is not None and self.learn_aperture:
+            self.raw_K[image_index] = inverse_softplus(K.to(self.raw_K) / self.k_factor)
+        if focus_disparity is not None and self.learn_focus:
+            self.raw_focus[image_index] = inverse_softplus(focus_disparity.to(self.raw_focus))
+
+    def param_groups(self) -> dict[str, list[nn.Parameter]]:
+        """{"lens": learnable lens parameters} (empty list when both are frozen)."""
+        return {"lens": [p for p in (getattr(self, "raw_K"), getattr(self, "raw_focus")) if isinstance(p, nn.Parameter)]}
+
+    def extra_repr(self) -> str:
+        return (
+            f"num_images={self.num_images}, learn_aperture={self.learn_aperture}, "
+            f"learn_focus={self.learn_focus}, k_factor={self.k_factor}"
+        )
+
+
+def softplus_inverse_scalar(value: float) -> float:
+    """Scalar version of :func:`inverse_softplus` (for configs and docs)."""
+    value = max(value, SOFTPLUS_INVERSE_MIN)
+    return value + math.log(-math.expm1(-value)) if value > 20 else math.log(math.expm1(value))

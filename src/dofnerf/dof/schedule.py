@@ -1,0 +1,38 @@
+"""The training schedule as pure functions of the global step (so a resumed run lands right).
+
+Phase 1 ("pretrain", steps [0, pretrain_steps)): random rays over all training images, no scatter.
+Phase 2 ("joint", steps [pretrain_steps, steps)): one patch per step, scatter on. The baseline method
+(no DoF) stays in "pretrain" for all steps, as the paper's vanilla NeRF trains on random rays throughout.
+"""
+
+from __future__ import annotations
+
+PRETRAIN = "pretrain"
+JOINT = "joint"
+
+
+def phase_at(step: int, pretrain_steps: int, *, dof: bool) -> str:
+    """The phase of global step ``step`` (0-based)."""
+    if not dof:
+        return PRETRAIN
+    return PRETRAIN if step < pretrain_steps else JOINT
+
+
+def joint_step(step: int, pretrain_steps: int) -> int:
+    """Index of ``step`` within the joint phase (0 at its first step)."""
+    return max(0, step - pretrain_steps)
+
+
+def lr_at(step: int, *, base_lr: float, decay_steps: int, decay_factor: float) -> float:
+    """Exponential decay ``base_lr * decay_factor ** (step / decay_steps)`` (NeRF's schedule).
+
+    The decay counter is the global step: it is not reset at the phase switch (released trainer).
+    """
+    return float(base_lr) * float(decay_factor) ** (float(step) / float(decay_steps))
+
+
+def field_base_lr(step: int, pretrain_steps: int, *, lr: float, joint_lr: float | None, dof: bool) -> float:
+    """Base (undecayed) field learning rate at ``step``: ``joint_lr`` in the joint phase when set."""
+    if joint_lr is not None and phase_at(step, pretrain_steps, dof=dof) == JOINT:
+        return float(joint_lr)
+    return float(lr)

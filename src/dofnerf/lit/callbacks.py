@@ -1,0 +1,109 @@
+"""Callbacks: speed-vs-error curve with previews, wall-clock accounting, atomic checkpoints, progress bar."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import lightning as L
+import numpy as np
+import torch
+from lightning.pytorch.callbacks import TQDMProgressBar
+from lightning.pytorch.plugins.io import TorchCheckpointIO
+
+from dofnerf.io import atomic_path, write_png
+from dofnerf.lit.evaluate import evaluate_views
+
+
+class AtomicCheckpointIO(TorchCheckpointIO):
+    """Checkpoints written to a temporary file then renamed: a kill mid-write leaves the old file."""
+
+    def save_checkpoint(self, checkpoint: dict, path: Any, storage_options: Optional[Any] = None) -> None:
+        with atomic_path(path) as tmp:
+            torch.save(checkpoint, tmp)
+
+
+def disparity_to_rgb(disparity: torch.Tensor) -> np.ndarray:
+    """(H, W) disparity -> (H, W, 3) colour image in [0, 1] (min-max normalised, 'turbo' colormap)."""
+    import matplotlib
+
+    d = disparity.detach().float().cpu().numpy()
+    lo, hi = np.percentile(d, 1), np.percentile(d, 99)
+    norm = np.clip((d - lo) / max(hi - lo, 1e-8), 0, 1)
+    return matplotlib.colormaps["turbo"](norm)[..., :3].astype(np.float32)
+
+
+def preview_strip(prediction: torch.Tensor, target: torch.Tensor, disparity: torch.Tensor) -> np.ndarray:
+    """Side by side: prediction | all-in-focus target | disparity. (H, 3W, 3) float in [0, 1]."""
+    return np.concatenate(
+        [prediction.clamp(0, 1).numpy(), target.clamp(0, 1).numpy(), disparity_to_rgb(disparity)], axis=1
+    )
+
+
+class CurveCallback(L.Callback):
+    """Every ``every`` steps: PSNR of a fixed subset of test views (all-in-focus) against the training
+    wall-clock time (evaluation time excluded), and a preview PNG.
+
+    The curve is kept in ``self.points`` (list of dicts step / wall_seconds / psnr) and saved in
+    checkpoints, so a resumed run continues it.
+    """
+
+    def __init__(self, every: int, num_views: int, chunk: int, preview_dir: Optional[Path]) -> None:
+        self.every = int(every)
+        self.num_views = int(num_views)
+        self.chunk = int(chunk)
+        self.preview_dir = Path(preview_dir) if preview_dir else None
+        self.points: list[dict] = []
+        self.train_seconds = 0.0
+        self._last: Optional[float] = None
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        self._last = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        now = time.perf_counter()
+        if self._last is not None:
+            self.train_seconds += now - self._last
+        step = int(trainer.global_step)
+        if self.num_views > 0 and (step % self.every == 0 or step == trainer.max_steps):
+            self.evaluate(trainer, pl_module, step)
+        self._last = time.perf_counter()
+
+    def evaluate(self, trainer, pl_module, step: int) -> None:
+        scene = trainer.datamodule.scene
+        ids = scene.test_ids[: self.num_views].tolist()
+        if not ids:
+            return
+        result = evaluate_views(pl_module.backbone, scene, ids, chunk=self.chunk, device=pl_module.device)
+        point = {"step": step, "wall_seconds": round(self.train_seconds, 4), "psnr": result["psnr"]}
+        if self.points and self.points[-1]["step"] == step:
+            self.points[-1] = point
+        else:
+            self.points.append(point)
+        pl_module.log("test_psnr", result["psnr"], prog_bar=True, on_step=True)
+        if self.preview_dir is not None:
+            index = ids[0]
+            image = result["images"][index]
+            write_png(
+                self.preview_dir / f"step{step:07d}.png",
+                preview_strip(image["rgb"], scene.images[index].float(), image["disparity"]),
+            )
+
+    def state_dict(self) -> dict:
+        return {"points": self.points, "train_seconds": self.train_seconds}
+
+    def load_state_dict(self, state_dict: dict) -> None:
+        self.points = list(state_dict.get("points", []))
+        self.train_seconds = float(state_dict.get("train_seconds", 0.0))
+
+
+class PhaseProgressBar(TQDMProgressBar):
+    """Progress bar that shows the phase (pretrain | joint) next to loss and PSNR."""
+
+    def get_metrics(self, trainer, pl_module) -> dict:
+        items = super().get_metrics(trainer, pl_module)
+        items.pop("v_num", None)
+        if hasattr(pl_module, "phase"):
+            items["phase"] = pl_module.phase()
+        return items

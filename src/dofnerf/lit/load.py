@@ -1,0 +1,65 @@
+"""Load a finished (or interrupted) run: its config, its scene and its trained module."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from dofnerf.errors import DofnerfError
+
+
+def run_config(run_dir: str | Path) -> DictConfig:
+    """The composed config of a run (``<run_dir>/.hydra/config.yaml``)."""
+    path = Path(run_dir) / ".hydra" / "config.yaml"
+    if not path.is_file():
+        raise DofnerfError(f"{path}: not found; run_dir must be a dofnerf-train run folder")
+    try:
+        return OmegaConf.load(path)
+    except Exception as exc:  # noqa: BLE001
+        raise DofnerfError(f"{path}: unreadable config ({exc})") from None
+
+
+def best_checkpoint(run_dir: str | Path) -> Path:
+    folder = Path(run_dir) / "checkpoints"
+    last = folder / "last.ckpt"
+    if last.is_file():
+        return last
+    found = sorted(folder.glob("step*.ckpt")) if folder.is_dir() else []
+    if not found:
+        raise DofnerfError(f"{folder}: no checkpoint found (train the run first)")
+    return found[-1]
+
+
+def load_run(run_dir: str | Path, checkpoint: Optional[str | Path] = None, device: str = "cpu"):
+    """(cfg, scene, module) of a run, the module's weights from its last checkpoint, in eval mode."""
+    from dofnerf.data.from_config import load_scene_from_config
+    from dofnerf.lit.module import DofNerfModule
+    from dofnerf.lit.run import check_checkpoint, scene_info_for
+
+    cfg = run_config(run_dir)
+    scene = load_scene_from_config(cfg.data)
+    path = Path(checkpoint) if checkpoint else best_checkpoint(run_dir)
+    check_checkpoint(str(path))
+    plain = plain_config(cfg)
+    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
+    ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    missing, unexpected = module.load_state_dict(ckpt["state_dict"], strict=False)
+    if unexpected or [m for m in missing if not m.endswith("lens_initialised")]:
+        raise DofnerfError(f"{path}: checkpoint does not match the run's config (missing {missing[:3]}, unexpected {unexpected[:3]})")
+    module.on_load_checkpoint(ckpt)
+    module.to(device).eval()
+    return cfg, scene, module
+
+
+def plain_config(cfg: DictConfig) -> dict:
+    """The config as a plain dict, resolved, without the keys that need a live Hydra run."""
+    out = {}
+    for key in cfg:
+        if key in ("hydra", "run_name"):
+            continue
+        node = cfg[key]
+        out[key] = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+    return out

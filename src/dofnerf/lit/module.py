@@ -1,0 +1,381 @@
+"""The LightningModule: a backbone, and for DoF-NeRF the DoF plug-in (lens parameters + scatter head).
+
+Training uses manual optimisation so that one step can be timed in parts (field / scatter / optimiser)
+and so that the batch, the learning rate and the random seed of every step are pure functions of the
+global step: a run resumed from a checkpoint continues exactly where it stopped, in the right phase.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any, Optional
+
+import lightning as L
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from dofnerf.api import Backbone, RenderOutput, SceneInfo
+from dofnerf.config import instantiate
+from dofnerf.dof.head import ScatterHead, k_factor_for_units, lens_disparity
+from dofnerf.dof.init import candidate_grid, grid_search_lens
+from dofnerf.dof.lens import LensParams
+from dofnerf.dof.schedule import JOINT, PRETRAIN, field_base_lr, joint_step, lr_at, phase_at
+from dofnerf.errors import DofnerfError
+
+#: Step seeds: torch's RNG is re-seeded at every step from (seed, step) so that stochastic sampling
+#: (stratified jitter, noise) is identical after a resume.
+_STEP_SEED_STRIDE = 1_000_003
+
+
+class NonFiniteError(DofnerfError):
+    """Raised by the watchdog on the first non-finite loss or gradient."""
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+class DofNerfModule(L.LightningModule):
+    """Train a backbone, optionally with the DoF plug-in.
+
+    Args:
+        cfg: the resolved run config (plain dict): keys backbone, method, lens, train, watchdog, seed.
+        scene_info: passed to the backbone's constructor.
+        num_images: number of images (lens parameters are per image).
+    """
+
+    def __init__(self, cfg: dict, scene_info: SceneInfo, num_images: int) -> None:
+        super().__init__()
+        self.cfg = cfg
+        self.scene_info = scene_info
+        self.backbone: Backbone = instantiate(_as_node(cfg["backbone"]), "backbone", scene_info=scene_info)
+        if not isinstance(self.backbone, Backbone):
+            raise DofnerfError(
+                f"backbone {cfg['backbone'].get('_target_')} is not a dofnerf.api.Backbone subclass"
+            )
+        method = cfg["method"]
+        self.use_dof = bool(method["dof"])
+        self.lens: Optional[LensParams] = None
+        self.head: Optional[ScatterHead] = None
+        if self.use_dof:
+            lens_cfg = cfg["lens"]
+            self.lens = LensParams(
+                num_images,
+                init_K=float(lens_cfg["init_K"]),
+                init_focus_disparity=float(lens_cfg["init_focus_disparity"]),
+                learn_aperture=bool(lens_cfg["learn_aperture"]),
+                learn_focus=bool(lens_cfg["learn_focus"]),
+                k_factor=k_factor_for_units(method["units"]),
+            )
+            self.head = ScatterHead(
+                gamma=float(method["gamma"]),
+                units=method["units"],
+                scatter_coarse=bool(method["scatter_coarse"]),
+                in_focus_radius_px=float(method["in_focus_radius_px"]),
+                ndc_near=scene_info.ndc_near,
+            )
+        # persisted so that a resumed run does not redo the data-driven lens initialisation
+        self.register_buffer("lens_initialised", torch.tensor(False))
+        self.automatic_optimization = False
+        self.timings: dict[str, list[float]] = {}
+        self.scatter_skipped = 0
+        self.scatter_ran = 0
+        self.cost_probe: dict[str, float] = {}
+        self.lens_init_report: Optional[dict] = None
+        self._probe_inputs = None
+
+    # ------------------------------------------------------------------------------------------------
+    # optimiser: one param group per named group of the backbone, plus "lens"
+    def configure_optimizers(self):
+        train = self.cfg["train"]
+        default_lrs = getattr(self.backbone, "default_lrs", lambda: {})() or {}
+        group_lr = dict(train.get("group_lr") or {})
+        groups = []
+        for name, params in self.backbone.param_groups().items():
+            params = [p for p in params if p.requires_grad]
+            if params:
+                lr = float(group_lr.get(name, default_lrs.get(name, train["lr"])))
+                groups.append({"params": params, "name": name, "base_lr": lr})
+        if self.lens is not None:
+            lens_params = self.lens.param_groups()["lens"]
+            if lens_params:
+                groups.append({"params": lens_params, "name": "lens", "base_lr": float(self.cfg["lens"]["lr"])})
+        for g in groups:
+            g["lr"] = g["base_lr"]
+        return torch.optim.Adam(groups, betas=(0.9, 0.999), eps=1e-8)
+
+    def _set_learning_rates(self, optimizer: torch.optim.Optimizer, step: int) -> dict[str, float]:
+        train = self.cfg["train"]
+        pre = int(train["pretrain_steps"])
+        field_scale = field_base_lr(step, pre, lr=train["lr"], joint_lr=train.get("joint_lr"), dof=self.use_dof) / float(
+            train["lr"]
+        )
+        lrs = {}
+        for g in optimizer.param_groups:
+            if g["name"] == "lens":
+                g["lr"] = g["base_lr"]  # lens lr: constant
+            else:
+                g["lr"] = lr_at(
+                    step,
+                    base_lr=g["base_lr"] * field_scale,
+                    decay_steps=int(train["lr_decay_steps"]),
+                    decay_factor=float(train["lr_decay_factor"]),
+                )
+            lrs[g["name"]] = g["lr"]
+        return lrs
+
+    # ------------------------------------------------------------------------------------------------
+    @property
+    def datamodule(self):
+        return self.trainer.datamodule
+
+    def phase(self, step: Optional[int] = None) -> str:
+        step = self.global_step if step is None else step
+        return phase_at(step, int(self.cfg["train"]["pretrain_steps"]), dof=self.use_dof)
+
+    def _record(self, name: str, value: float) -> None:
+        self.timings.setdefault(name, []).append(value)
+
+    def training_step(self, batch: Any, batch_idx: int) -> Tensor:
+        step = int(self.global_step)
+        torch.manual_seed(int(self.cfg["seed"]) * _STEP_SEED_STRIDE + step)
+        optimizer = self.optimizers()
+        raw_optimizer = optimizer.optimizer if hasattr(optimizer, "optimizer") else optimizer
+        phase = self.phase(step)
+        if phase == JOINT and not bool(self.lens_initialised):
+            self.initialise_lens()
+        lrs = self._set_learning_rates(raw_optimizer, step)
+        self.backbone.on_train_step(step)
+        device = self.device
+
+        _sync(device)
+        t0 = time.perf_counter()
+        loss, parts, psnr_value = self._loss(step, phase, device)
+        _sync(device)
+        t2 = time.perf_counter()
+        optimizer.zero_grad(set_to_none=True)
+        self.manual_backward(loss)
+        _sync(device)
+        t3 = time.perf_counter()
+        self._watchdog(step, loss, parts)
+        clip = self.cfg["train"].get("grad_clip")
+        if clip:
+            torch.nn.utils.clip_grad_norm_(self.parameters(), float(clip))
+        optimizer.step()
+        _sync(device)
+        t4 = time.perf_counter()
+        self._record(f"{phase}_forward_ms", (t2 - t0) * 1e3)
+        self._record(f"{phase}_backward_ms", (t3 - t2) * 1e3)
+        self._record(f"{phase}_optimizer_ms", (t4 - t3) * 1e3)
+        self._record(f"{phase}_step_ms", (t4 - t0) * 1e3)
+        if phase == JOINT:
+            self._maybe_probe_cost(step, *self._probe_inputs)
+            self._probe_inputs = None
+
+        self.log("loss", loss.detach(), prog_bar=True, on_step=True)
+        self.log("train_psnr", psnr_value, prog_bar=True, on_step=True)
+        self.log("phase", float(phase == JOINT), prog_bar=False, on_step=True)
+        for name, value in lrs.items():
+            self.log(f"lr/{name}", value, on_step=True)
+        for name, value in parts.items():
+            self.log(f"loss/{name}", value.detach(), on_step=True)
+        if self.lens is not None and step % 25 == 0:
+            self.log("lens/K_mean", self.lens.K().mean(), on_step=True)
+        return loss.detach()
+
+    # ------------------------------------------------------------------------------------------------
+    def _loss(self, step: int, phase: str, device: torch.device) -> tuple[Tensor, dict[str, Tensor], float]:
+        dm = self.datamodule
+        if phase == PRETRAIN:
+            batch = dm.ray_sampler.sample(step)
+            rays = batch["rays"].to(device)
+            target = batch["rgb"].to(device)
+            t0 = time.perf_counter()
+            out = self.backbone(rays, training=True)
+            _sync(device)
+            self._record("pretrain_field_forward_ms", (time.perf_counter() - t0) * 1e3)
+            predictions = out.supervised_rgbs()
+        else:
+            batch = dm.patch_sampler.sample(joint_step(step, int(self.cfg["train"]["pretrain_steps"])))
+            rays = batch["rays"].to(device)
+            target = batch["rgb"].to(device)  # (P, P, 3)
+            P_h, P_w = target.shape[0], target.shape[1]
+            t0 = time.perf_counter()
+            out = self.backbone(rays, training=True)
+            _sync(device)
+            t1 = time.perf_counter()
+            predictions, ran = self.scatter_patch(out, int(batch["image_index"]), P_h, P_w)
+            _sync(device)
+            t2 = time.perf_counter()
+            self._record("joint_field_forward_ms", (t1 - t0) * 1e3)
+            self._record("joint_scatter_forward_ms", (t2 - t1) * 1e3)
+            self.scatter_ran += int(ran)
+            self.scatter_skipped += int(not ran)
+            target = target.reshape(-1, 3)
+            predictions = {k: v.reshape(-1, 3) for k, v in predictions.items()}
+            self._probe_inputs = (batch, target)
+        parts = {name: F.mse_loss(pred, target) for name, pred in predictions.items()}
+        extra_batch = dict(batch)
+        for name, value in self.backbone.extra_losses(out, extra_batch, step=step).items():
+            parts[name] = value
+        loss = sum(parts.values())
+        with torch.no_grad():
+            mse = float(parts["rgb"].detach())
+            psnr_value = -10.0 * math.log10(max(mse, 1e-10))
+        return loss, parts, psnr_value
+
+    def scatter_patch(self, out: RenderOutput, image_index: int, height: int, width: int):
+        """Blur the rendered patch of one image with its lens; returns (colours, whether scatter ran)."""
+        assert self.head is not None and self.lens is not None
+        colours = {k: v.reshape(1, height, width, 3) for k, v in out.supervised_rgbs().items()}
+        disparity = out.disparity.reshape(1, height, width)
+        index = torch.tensor([image_index], device=disparity.device)
+        K = self.lens.K(index)
+        focus = self.lens.focus_disparity(index)
+        blurred, _, ran = self.head(colours, disparity, K, focus)
+        return {k: v[0] for k, v in blurred.items()}, ran
+
+    # ------------------------------------------------------------------------------------------------
+    def _maybe_probe_cost(self, step: int, batch: dict, target: Tensor) -> None:
+        """At a few joint steps, time the same step with and without the scatter (a ratio in one run)."""
+        train = self.cfg["train"]
+        joint_steps = int(train["steps"]) - int(train["pretrain_steps"])
+        probe_at = {int(train["pretrain_steps"]) + int(joint_steps * f) for f in (0.25, 0.5, 0.75)}
+        if step not in probe_at:
+            return
+        device = self.device
+        rays = batch["rays"].to(device)
+        P = int(round(math.sqrt(len(rays))))
+        with_ms, without_ms = [], []
+        for _ in range(5):
+            for use_scatter, bucket in ((True, with_ms), (False, without_ms)):
+                _sync(device)
+                t0 = time.perf_counter()
+                o = self.backbone(rays, training=True)
+                if use_scatter:
+                    preds, _ = self.scatter_patch(o, int(batch["image_index"]), P, P)
+                    preds = {k: v.reshape(-1, 3) for k, v in preds.items()}
+                else:
+                    preds = o.supervised_rgbs()
+                loss = sum(F.mse_loss(p, target) for p in preds.values())
+                grads = torch.autograd.grad(loss, [p for p in self.parameters() if p.requires_grad], allow_unused=True)
+                del grads
+                _sync(device)
+                bucket.append((time.perf_counter() - t0) * 1e3)
+        self._record("probe_with_scatter_ms", float(torch.tensor(with_ms).median()))
+        self._record("probe_without_scatter_ms", float(torch.tensor(without_ms).median()))
+
+    # ------------------------------------------------------------------------------------------------
+    def _watchdog(self, step: int, loss: Tensor, parts: dict[str, Tensor]) -> None:
+        if not self.cfg.get("watchdog", {}).get("enabled", True):
+            return
+        bad = None
+        if not torch.isfinite(loss):
+            names = [k for k, v in parts.items() if not torch.isfinite(v)]
+            bad = f"loss ({', '.join(names) or 'total'}) = {float(loss)}"
+        else:
+            for name, param in self.named_parameters():
+                if param.grad is not None and not torch.isfinite(param.grad).all():
+                    bad = f"gradient of {name}"
+                    break
+        if bad is None:
+            return
+        path = None
+        if self.trainer is not None and getattr(self.trainer, "default_root_dir", None):
+            from pathlib import Path
+
+            path = Path(self.trainer.default_root_dir) / "checkpoints" / f"debug-nonfinite-step{step}.ckpt"
+            try:
+                self.trainer.save_checkpoint(str(path))
+            except Exception:  # noqa: BLE001 - the error message below matters more
+                path = None
+        where = f"; debug checkpoint: {path}" if path else ""
+        raise NonFiniteError(f"non-finite value at step {step}: {bad}{where} (set watchdog.enabled=false to disable)")
+
+    # ------------------------------------------------------------------------------------------------
+    @torch.no_grad()
+    def initialise_lens(self) -> None:
+        """Start of the joint phase: per-image grid search of (K, focus) (lens.init=data), else keep
+        the constants. Runs once; the flag is saved in checkpoints."""
+        assert self.lens is not None
+        self.lens_initialised.fill_(True)
+        if self.cfg["lens"]["init"] != "data":
+            return
+        from dofnerf.data.rays import image_rays
+
+        dm = self.datamodule
+        scene = dm.scene
+        P = int(self.cfg["train"]["patch_size"])
+        P = min(P, scene.height, scene.width)
+        gamma = float(self.cfg["method"]["gamma"])
+        units = self.cfg["method"]["units"]
+        chunk = int(self.cfg.get("eval", {}).get("chunk_rays", 8192))
+        report = {}
+        found_K, found_focus, ids = [], [], []
+        was_training = self.backbone.training
+        self.backbone.eval()
+        for index in scene.train_ids.tolist():
+            rays = image_rays(scene, index)
+            anchors = _probe_anchors(scene.height, scene.width, P, count=4)
+            sel = torch.cat(
+                [
+                    (torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten()
+                    for y, x in anchors
+                ]
+            )
+            out = self.backbone.render_rays_chunked(rays[sel].to(self.device), chunk=chunk)
+            M = len(anchors)
+            sharp = out.rgb.reshape(M, P, P, 3).float().cpu()
+            disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=self.scene_info.ndc_near)
+            disparity = disparity.reshape(M, P, P)
+            observed = torch.stack([scene.images[index, y : y + P, x : x + P] for y, x in anchors]).float()
+            K_c, F_c = candidate_grid(disparity, P)
+            best_K, best_focus, table = grid_search_lens(sharp, disparity, observed, K_c, F_c, gamma=gamma)
+            if units == "legacy":
+                pass  # the candidates are already in legacy disparity units; K is divided by k_factor in set_values
+            ids.append(index)
+            found_K.append(best_K)
+            found_focus.append(best_focus)
+            report[int(index)] = {"K": best_K, "focus_disparity": best_focus, "mse": float(table.min())}
+        self.backbone.train(was_training)
+        index_t = torch.tensor(ids, device=self.lens.raw_K.device)
+        self.lens.set_values(
+            index_t,
+            K=torch.tensor(found_K, device=index_t.device),
+            focus_disparity=torch.tensor(found_focus, device=index_t.device),
+        )
+        self.lens_init_report = report
+
+    # checkpoint extras ----------------------------------------------------------------------------
+    def on_save_checkpoint(self, checkpoint: dict) -> None:
+        checkpoint["dofnerf"] = {
+            "timings": self.timings,
+            "scatter_ran": self.scatter_ran,
+            "scatter_skipped": self.scatter_skipped,
+            "lens_init_report": self.lens_init_report,
+        }
+
+    def on_load_checkpoint(self, checkpoint: dict) -> None:
+        extra = checkpoint.get("dofnerf") or {}
+        self.timings = {k: list(v) for k, v in (extra.get("timings") or {}).items()}
+        self.scatter_ran = int(extra.get("scatter_ran", 0))
+        self.scatter_skipped = int(extra.get("scatter_skipped", 0))
+        self.lens_init_report = extra.get("lens_init_report")
+
+
+def _probe_anchors(height: int, width: int, patch: int, count: int) -> list[tuple[int, int]]:
+    """``count`` patch corners spread over the image (a deterministic grid, clamped inside)."""
+    side = max(1, int(math.ceil(math.sqrt(count))))
+    ys = torch.linspace(0, height - patch, side).round().long().tolist()
+    xs = torch.linspace(0, width - patch, side).round().long().tolist()
+    anchors = [(y, x) for y in ys for x in xs]
+    return anchors[:count] if len(anchors) >= count else anchors
+
+
+def _as_node(container: Any):
+    from omegaconf import OmegaConf
+
+    return OmegaConf.create(container) if isinstance(container, dict) else container

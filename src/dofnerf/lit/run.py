@@ -1,0 +1,358 @@
+"""One training run from a composed config: train, evaluate all-in-focus, write metrics.json.
+
+Used by ``dofnerf-train`` (and by sweeps, one call per cell). The run folder holds::
+
+    .hydra/                 the composed config (Hydra)
+    checkpoints/last.ckpt   resumable checkpoint (written atomically every checkpoint.every_steps)
+    logs/                   CSV and TensorBoard logs
+    previews/stepNNNNNNN.png  prediction | all-in-focus | disparity at each curve point
+    renders/test_NNN.png    final all-in-focus renders of the test views
+    metrics.json            written last, atomically: its presence means the run finished
+"""
+
+from __future__ import annotations
+
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any, Optional
+
+import torch
+from omegaconf import DictConfig, OmegaConf
+
+from dofnerf.api import SceneInfo
+from dofnerf.config import config_hash, group_choice, validate_train_config
+from dofnerf.errors import ConfigError, DofnerfError
+from dofnerf.io import atomic_write_json, write_png
+
+METRICS_FILE = "metrics.json"
+SCHEMA_VERSION = 1
+
+
+def scene_info_for(scene) -> SceneInfo:
+    """The SceneInfo a backbone is built with."""
+    if scene.ndc:
+        near, far = 0.0, 1.0
+        bbox = ((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
+    else:
+        near, far = float(scene.near), float(scene.far)
+        centres = scene.poses[:, :, 3]
+        lo = (centres.min(0).values - far).tolist()
+        hi = (centres.max(0).values + far).tolist()
+        bbox = (tuple(lo), tuple(hi))
+    return SceneInfo(
+        ndc=bool(scene.ndc), near=near, far=far, ndc_near=float(scene.ndc_near), scene_bbox=bbox,
+        num_images=scene.num_images,
+    )
+
+
+def git_commit() -> Optional[str]:
+    """The commit of the dofnerf source tree, or None outside a git checkout."""
+    here = Path(__file__).resolve().parent
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=here, capture_output=True, text=True, timeout=5)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return out.stdout.strip() or None if out.returncode == 0 else None
+
+
+def _peak_memory_mb(device: torch.device) -> float:
+    if device.type == "cuda":
+        return torch.cuda.max_memory_allocated(device) / 2**20
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # Linux: KiB
+
+
+def _median(values: list[float]) -> Optional[float]:
+    if not values:
+        return None
+    return float(torch.tensor(values, dtype=torch.float64).median())
+
+
+def quiet_lightning() -> None:
+    """Keep the console to the progress bar and our own lines (Lightning's tips and the notices that
+    do not apply to step-sampled training are silenced; real warnings stay)."""
+    import logging
+    import warnings
+
+    for name in ("lightning.pytorch", "lightning.fabric", "lightning"):
+        logging.getLogger(name).setLevel(logging.WARNING)
+    for pattern in (
+        ".*val_dataloader.*validation_step.*",
+        ".*ModelCheckpoint with manual optimization.*",
+        ".*LeafSpec.*",
+        ".*does not have many workers.*",
+        ".*IterableDataset.*__len__.*",
+        ".*GPU available but not used.*",
+    ):
+        warnings.filterwarnings("ignore", message=pattern)
+
+
+def set_threads(cfg: DictConfig) -> None:
+    threads = cfg.get("threads")
+    if threads is None:
+        threads = max(1, min(os.cpu_count() or 1, 8))
+    torch.set_num_threads(int(threads))
+
+
+def resolve_run_dir(cfg: DictConfig) -> Path:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except Exception:  # noqa: BLE001 - composed without a Hydra run
+        return Path(cfg.output_root) / str(cfg.run_name)
+
+
+def find_resume_checkpoint(cfg: DictConfig, run_dir: Path) -> Optional[str]:
+    resume = cfg.get("resume", True)
+    if resume in (False, None, "false"):
+        return None
+    if resume is True or resume == "true":
+        last = run_dir / "checkpoints" / "last.ckpt"
+        return str(last) if last.is_file() else None
+    path = Path(str(resume))
+    if not path.is_file():
+        raise ConfigError(f"resume={resume}: checkpoint file not found")
+    return str(path)
+
+
+def check_checkpoint(path: str) -> None:
+    """Refuse a corrupt or foreign checkpoint with one clear message."""
+    try:
+        ckpt = torch.load(path, map_location="cpu", weights_only=False)
+    except Exception as exc:  # noqa: BLE001
+        raise DofnerfError(
+            f"{path}: checkpoint is corrupt or unreadable ({type(exc).__name__}); delete it or pass resume=false"
+        ) from None
+    if not isinstance(ckpt, dict) or "state_dict" not in ckpt or "global_step" not in ckpt:
+        raise DofnerfError(f"{path}: not a dofnerf checkpoint (no state_dict / global_step); pass resume=false")
+
+
+def train_run(cfg: DictConfig) -> dict:
+    """Train (or resume), evaluate and write metrics.json; return the metrics dict."""
+    import lightning as L
+    from lightning.pytorch.callbacks import ModelCheckpoint
+    from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
+
+    from dofnerf.data.datamodule import DofDataModule
+    from dofnerf.data.from_config import load_scene_from_config
+    from dofnerf.lit.callbacks import AtomicCheckpointIO, CurveCallback, PhaseProgressBar
+    from dofnerf.lit.module import DofNerfModule
+
+    validate_train_config(cfg)
+    set_threads(cfg)
+    quiet_lightning()
+    run_dir = resolve_run_dir(cfg)
+    metrics_path = run_dir / METRICS_FILE
+    if metrics_path.is_file() and not cfg.get("force", False):
+        import json
+
+        print(f"{run_dir}: already finished (metrics.json present); pass force=true to train again")
+        return json.loads(metrics_path.read_text())
+    started = time.perf_counter()
+    L.seed_everything(int(cfg.seed), workers=True, verbose=False)
+
+    scene = load_scene_from_config(cfg.data)
+    train = cfg.train
+    if int(train.patch_size) > min(scene.height, scene.width):
+        raise ConfigError(
+            f"train.patch_size={train.patch_size} is larger than the images ({scene.width}x{scene.height})"
+        )
+    datamodule = DofDataModule(
+        scene,
+        batch_rays=int(train.batch_rays),
+        patch_size=int(train.patch_size),
+        anchor_stride=int(train.anchor_stride),
+        anchor_mode=str(train.anchor_mode),
+        seed=int(cfg.seed),
+        num_pretrain_steps=int(train.pretrain_steps),
+    )
+    datamodule.setup()
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    plain.pop("hydra", None)
+    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
+
+    ckpt_path = find_resume_checkpoint(cfg, run_dir)
+    if ckpt_path is not None:
+        check_checkpoint(ckpt_path)
+        print(f"resuming from {ckpt_path}")
+    curve = CurveCallback(
+        every=int(cfg.eval.curve_every),
+        num_views=int(cfg.eval.curve_views),
+        chunk=int(cfg.eval.chunk_rays),
+        preview_dir=run_dir / "previews",
+    )
+    checkpoint = ModelCheckpoint(
+        dirpath=str(run_dir / "checkpoints"),
+        filename="step{step:07d}",
+        every_n_train_steps=int(cfg.checkpoint.every_steps),
+        save_last=True,
+        save_top_k=1,
+        monitor="step",
+        mode="max",
+        auto_insert_metric_name=False,
+    )
+    trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
+    enable_bar = bool(trainer_kwargs.pop("enable_progress_bar", True))
+    callbacks = [curve, checkpoint]
+    if enable_bar:
+        callbacks.append(PhaseProgressBar(refresh_rate=max(1, int(train.steps) // 200)))
+    trainer = L.Trainer(
+        max_steps=int(train.steps),
+        default_root_dir=str(run_dir),
+        callbacks=callbacks,
+        logger=[
+            CSVLogger(str(run_dir), name="logs", version=""),
+            TensorBoardLogger(str(run_dir), name="logs", version="tb", default_hp_metric=False),
+        ],
+        plugins=[AtomicCheckpointIO()],
+        enable_progress_bar=enable_bar,
+        enable_model_summary=False,
+        num_sanity_val_steps=0,
+        limit_val_batches=0,
+        precision=str(train.precision),
+        **trainer_kwargs,
+    )
+    trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
+    if module.global_step < int(train.steps):
+        raise DofnerfError(f"training stopped at step {module.global_step} of {train.steps}")
+    return finish_run(cfg, module, scene, run_dir, curve=curve.points, wall_seconds=time.perf_counter() - started,
+                      train_seconds=curve.train_seconds)
+
+
+def lens_report(module, scene) -> Optional[dict]:
+    """Learned K and focus per training image in dataset units, with errors against ground truth."""
+    if module.lens is None:
+        return None
+    from dofnerf.dof.head import lens_disparity
+
+    K = module.lens.K().detach().cpu()
+    focus = module.lens.focus_disparity().detach().cpu()
+    scale = float(scene.scale)
+    truth = scene.lens_truth
+    units = module.cfg["method"]["units"]
+    rows = []
+    for index in scene.train_ids.tolist():
+        row: dict[str, Any] = {
+            "index": int(index),
+            "kind": scene.kinds[index],
+            "K": float(K[index]) / scale if units == "physical" else float(K[index]),
+            "focus_disparity": float(focus[index]) * scale if units == "physical" else float(focus[index]),
+            "units": "dataset" if units == "physical" else "legacy",
+        }
+        row["focus_distance"] = 1.0 / row["focus_disparity"] if row["focus_disparity"] > 0 else None
+        if truth is not None and units == "physical":
+            t = truth[index]
+            row["K_true"] = t.K_px_per_disparity
+            row["focus_disparity_true"] = t.focus_disparity
+            if t.K_px_per_disparity:
+                row["K_rel_error"] = abs(row["K"] - t.K_px_per_disparity) / abs(t.K_px_per_disparity)
+            if t.focus_disparity is not None:
+                row["focus_disparity_abs_error"] = abs(row["focus_disparity"] - t.focus_disparity)
+        rows.append(row)
+    summary: dict[str, Any] = {}
+    errs = [r["K_rel_error"] for r in rows if r.get("K_rel_error") is not None]
+    summary["K_mean_rel_error"] = float(sum(errs) / len(errs)) if errs else None
+    fg = [r["focus_disparity"] for r in rows if r["kind"] == "f4_obj"]
+    bg = [r["focus_disparity"] for r in rows if r["kind"] == "f4_bak"]
+    # foreground-focused images focus nearer: larger focus disparity than every background-focused one
+    summary["focus_order_ok"] = (min(fg) > max(bg)) if fg and bg else None
+    summary["scatter_steps"] = module.scatter_ran
+    summary["scatter_skipped_in_focus"] = module.scatter_skipped
+    return {"per_image": rows, "summary": summary, "init": module.lens_init_report}
+
+
+def timing_report(module) -> dict:
+    t = module.timings
+    out = {name: _median(values) for name, values in sorted(t.items())}
+    with_s, without_s = _median(t.get("probe_with_scatter_ms", [])), _median(t.get("probe_without_scatter_ms", []))
+    out["scatter_overhead_ratio"] = (with_s / without_s) if with_s and without_s else None
+    return out
+
+
+def finish_run(cfg, module, scene, run_dir: Path, *, curve, wall_seconds: float, train_seconds: float) -> dict:
+    """Evaluate test views all-in-focus, write renders and metrics.json (atomically, last)."""
+    from dofnerf.lit.evaluate import evaluate_views
+    from dofnerf.lit.metrics import LpipsScorer
+
+    device = module.device
+    lpips = LpipsScorer(str(cfg.eval.lpips_net), device=device)
+    result = evaluate_views(
+        module.backbone, scene, scene.test_ids.tolist(), chunk=int(cfg.eval.chunk_rays), lpips=lpips, device=device
+    )
+    for index, image in result.pop("images").items():
+        write_png(run_dir / "renders" / f"test_{index:03d}.png", image["rgb"].numpy())
+    stats_probe = evaluate_stats(module, scene)
+    metrics = {
+        "schema": SCHEMA_VERSION,
+        "status": "finished",
+        "identity": {
+            "dataset": str(cfg.data.kind) if cfg.data.kind != "builtin" else "builtin",
+            "data_config": group_choice(cfg, "data"),
+            "scene": str(cfg.data.scene),
+            "train_mix": str(cfg.data.train_mix),
+            "backbone": group_choice(cfg, "backbone"),
+            "method": str(cfg.method.name),
+            "lens_row": group_choice(cfg, "lens") if cfg.method.dof else None,
+            "learn_aperture": bool(cfg.lens.learn_aperture) if cfg.method.dof else None,
+            "learn_focus": bool(cfg.lens.learn_focus) if cfg.method.dof else None,
+            "profile": group_choice(cfg, "profile"),
+            "experiment": group_choice(cfg, "experiment", default="null"),
+            "seed": int(cfg.seed),
+            "git_commit": git_commit(),
+            "config_hash": config_hash(cfg),
+            "run_dir": str(run_dir),
+        },
+        "metrics": {
+            "psnr": result["psnr"],
+            "ssim": result["ssim"],
+            "lpips": result["lpips"],
+            "lpips_net": str(cfg.eval.lpips_net),
+            "lpips_note": lpips.unavailable_reason,
+        },
+        "views": result["views"],
+        "steps": int(module.global_step),
+        "wall_seconds": wall_seconds,
+        "train_seconds": train_seconds,
+        "timing_ms": timing_report(module),
+        "render_seconds_per_image": result["render_seconds_per_image"],
+        "field_evals_per_ray": stats_probe.get("field_evals_per_ray"),
+        "peak_memory_mb": _peak_memory_mb(device),
+        "device": _device_name(device),
+        "threads": torch.get_num_threads(),
+        "curve": curve,
+        "lens": lens_report(module, scene),
+    }
+    atomic_write_json(run_dir / METRICS_FILE, metrics)
+    return metrics
+
+
+def evaluate_stats(module, scene) -> dict:
+    """Backbone stats (e.g. field evaluations per ray) over one test view's rays, evaluation mode."""
+    from dofnerf.data.rays import image_rays
+
+    index = int(scene.test_ids[0]) if len(scene.test_ids) else 0
+    rays = image_rays(scene, index).to(module.device)
+    with torch.no_grad():
+        module.backbone.eval()
+        out = module.backbone.render_rays_chunked(rays, chunk=8192)
+    return dict(out.stats)
+
+
+def _device_name(device: torch.device) -> str:
+    if device.type == "cuda":
+        return torch.cuda.get_device_name(device)
+    import platform
+
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"cpu ({model}, {torch.get_num_threads()} threads)"

@@ -1,0 +1,364 @@
+"""The differentiable scatter of DoF-NeRF (Algorithm 1), written as an exact, deterministic gather.
+
+Algorithm 1 (supplement; REFERENCE_NOTES "Scatter"): every source pixel i with radius r_i = |S_i| visits
+the square window of half-width ``floor(r_i) + 1`` around itself (targets outside the image are
+dropped) and adds the weight
+
+    w_ij = (0.5 + 0.5 tanh(4 (r_i k_ij - l_ij))) / (r_i^2 + 0.2)
+
+to W_j and ``w_ij C_i^gamma`` to I_j; the output is ``(I / W)^(1/gamma)``. l_ij is the Euclidean
+distance in pixels, k_ij = 1 for the round aperture and the Eq. 9 factor
+(:func:`dofnerf.ops.optics.polygon_aperture_factor`) for a polygonal one; k multiplies r inside the tanh
+only, the 1/(r^2 + 0.2) normaliser keeps the plain r.
+
+The weight depends only on the source's radius and the offset o = target - source, so the same sums are
+a *gather over offsets*: target p receives, for every o in [-R, R]^2 with R = floor(max r) + 1 of the
+call, the source q = p - o iff o lies in q's own window (max(|o_x|, |o_y|) <= floor(r_q) + 1, i.e.
+r_q >= max(|o_x|, |o_y|) - 1). That mask makes the gather equal to the per-source-window loop, for
+pixels whose windows differ too. No atomics: every output is summed in a fixed order, so two runs give
+identical bits (CPU and CUDA).
+
+Implementation (:func:`scatter_defocus`): offsets that share the same weight function of r (the 8
+symmetric copies of (|dx|, |dy|) for the round kernel; offsets with equal l and k for the polygon) form
+one *class*; per class the weight map is computed once over the source pixels and then shift-added to
+the targets for each offset of the class. A custom autograd Function holds only the inputs (no
+per-offset tensors) and recomputes the weights in its analytic backward, so memory is a few (B, H, W, C+1)
+buffers whatever the radius. :func:`scatter_defocus_simple` is the plain-autograd, offset-by-offset
+version of the same gather (slow path, used by tests as a second reference).
+
+Numerics (every guard is a named constant below, with a test):
+
+- the normaliser W never vanishes: every pixel receives itself (o = 0) with weight >= 0.5 / (r^2 + 0.2);
+- ``x^(1/gamma)`` has an infinite slope at x = 0 (radiance exactly 0): the normalised value is clamped
+  at :data:`ROOT_MIN_RADIANCE`\\ ``^gamma`` before the root (see there);
+- window edge (r at or near an integer): when r crosses an integer n the window grows from n to n + 1;
+  the newly included pixels have l >= n + 1 >= r + 1, so their weight is at most
+  0.5 (1 + tanh(-4)) / (r^2 + 0.2) ~ e^-8 / (r^2 + 0.2) ~ 3.4e-4 / (r^2 + 0.2), against at least
+  0.5 / (r^2 + 0.2) for the source's own pixel: the output jumps by < 0.07% of the pixel there, and the
+  gradient (piecewise smooth, the mask is piecewise constant) stays finite. Forward and backward match
+  the reference exactly at and next to integers because both take the same floor of the same value;
+- ``K = 0`` is not an identity: with all radii 0 each pixel still takes 4 e^-8 + 4 e^-8 sqrt 2 ~ 0.28%
+  of its value from its 8 neighbours (see :func:`zero_radius_leak`); callers skip the scatter for
+  all-in-focus renders;
+- r = |S| has a kink at S = 0; its gradient there is taken as 0 (torch's sign(0) convention).
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import numbers
+
+import torch
+from torch import Tensor
+
+from .optics import polygon_aperture_factor
+
+__all__ = [
+    "scatter_defocus",
+    "scatter_defocus_simple",
+    "scatter_reach",
+    "zero_radius_leak",
+    "SOFT_EDGE_SLOPE",
+    "RADIUS_SQ_OFFSET",
+    "ROOT_MIN_RADIANCE",
+]
+
+SOFT_EDGE_SLOPE = 4.0
+"""The 4 in tanh(4 (r k - l)): sharpness of the soft CoC edge, in 1/pixels (paper constant)."""
+
+RADIUS_SQ_OFFSET = 0.2
+"""The 0.2 in 1/(r^2 + 0.2): keeps the per-source normaliser finite at r = 0 (paper constant)."""
+
+ROOT_MIN_RADIANCE = 1e-5
+"""Floor, in output radiance units, of the gamma root (and of the gamma power when gamma < 1).
+
+Guards: ``x^(1/gamma)`` for gamma > 1 has an infinite derivative at x = 0, reached when every pixel in a
+window is exactly black (x is the weighted mean of C^gamma). The normalised value x is clamped at
+``max(ROOT_MIN_RADIANCE^gamma, tiny(dtype))`` before the root, so the output is never below ~1e-5 (far
+under one 8-bit level, 1/255 ~ 3.9e-3) and the gradient is finite: 0 below the floor, at most
+``ROOT_MIN_RADIANCE^(1-gamma) / gamma`` just above it. Chosen in *output* units rather than as a fixed
+epsilon on x so the bias it adds is the same (<= 1e-5) for every gamma (a fixed 1e-10 on x would floor
+gamma = 4 outputs at 3.2e-3). Not applied when gamma == 1 (no root). For gamma < 1 the power C^gamma
+itself has an infinite slope at C = 0, so radiance is clamped at this floor before the power there.
+"""
+
+
+def _root_floor(gamma: float, dtype: torch.dtype) -> float:
+    """The clamp on the normalised value x before x^(1/gamma) (see :data:`ROOT_MIN_RADIANCE`)."""
+    return max(ROOT_MIN_RADIANCE**gamma, torch.finfo(dtype).tiny)
+
+
+def zero_radius_leak() -> float:
+    """Fraction of a pixel's output that comes from its neighbours when every radius is 0 (~0.28%).
+
+    With r = 0 the window is 3x3: self weight 0.5, axis neighbours 0.5 (1 + tanh(-4)), diagonal ones
+    0.5 (1 + tanh(-4 sqrt 2)) (all over 0.2). So ``scatter_defocus`` with K = 0 is a slight blur, not
+    the identity; skip the scatter where an image is meant to be in focus.
+    """
+    self_w = 0.5
+    axis = 0.5 * (1.0 + math.tanh(-SOFT_EDGE_SLOPE))
+    diag = 0.5 * (1.0 + math.tanh(-SOFT_EDGE_SLOPE * math.sqrt(2.0)))
+    return (4 * axis + 4 * diag) / (self_w + 4 * axis + 4 * diag)
+
+
+# ----------------------------------------------------------------------------------------------------
+# argument checks
+
+
+def _check_inputs(radiance, defocus, gamma, blades, rotation) -> None:
+    if not isinstance(radiance, Tensor):
+        raise ValueError(f"radiance must be a torch.Tensor, got {type(radiance).__name__}")
+    if not isinstance(defocus, Tensor):
+        raise ValueError(f"defocus must be a torch.Tensor, got {type(defocus).__name__}")
+    if radiance.ndim != 4:
+        raise ValueError(f"radiance must have shape (B, H, W, C), got {tuple(radiance.shape)}")
+    if defocus.ndim != 3 or tuple(defocus.shape) != tuple(radiance.shape[:3]):
+        raise ValueError(
+            f"defocus must have shape (B, H, W) = {tuple(radiance.shape[:3])} matching radiance, "
+            f"got {tuple(defocus.shape)}"
+        )
+    if radiance.numel() == 0:
+        raise ValueError(f"radiance must be non-empty, got shape {tuple(radiance.shape)}")
+    for name, t in (("radiance", radiance), ("defocus", defocus)):
+        if t.dtype not in (torch.float32, torch.float64):
+            raise ValueError(f"{name} must be float32 or float64, got {t.dtype}")
+    if radiance.dtype != defocus.dtype:
+        raise ValueError(f"defocus dtype {defocus.dtype} differs from radiance dtype {radiance.dtype}")
+    if radiance.device != defocus.device:
+        raise ValueError(f"defocus is on {defocus.device} but radiance is on {radiance.device}")
+    if isinstance(gamma, bool) or not isinstance(gamma, numbers.Real) or not math.isfinite(gamma) or gamma <= 0:
+        raise ValueError(f"gamma must be a finite real number > 0, got {gamma!r}")
+    if blades is not None and (isinstance(blades, bool) or not isinstance(blades, numbers.Integral) or blades < 3):
+        raise ValueError(f"blades must be None or an integer >= 3, got {blades!r}")
+    if isinstance(rotation, bool) or not isinstance(rotation, numbers.Real) or not math.isfinite(rotation):
+        raise ValueError(f"rotation must be a finite real number (radians), got {rotation!r}")
+    if not bool(torch.isfinite(defocus).all()):
+        raise ValueError("defocus contains NaN or inf")
+    if not bool(torch.isfinite(radiance).all()):
+        raise ValueError("radiance contains NaN or inf")
+    if bool((radiance < 0).any()):
+        raise ValueError("radiance must be >= 0 (C^gamma of a negative value is undefined)")
+
+
+def scatter_reach(defocus: Tensor) -> int:
+    """Window half-width R = floor(max |defocus|) + 1 that a call on ``defocus`` loops over (pixels).
+
+    All radii 0 give R = 1 (a 3x3 gather). The op further clips the offsets to what fits in the image
+    (|dy| <= H - 1, |dx| <= W - 1), so radii larger than the image cost no more than the image.
+    """
+    if defocus.numel() == 0:
+        return 1
+    return int(torch.floor(defocus.detach().abs().max()).item()) + 1
+
+
+# ----------------------------------------------------------------------------------------------------
+# offset plan
+
+
+@functools.lru_cache(maxsize=256)
+def _offset_plan(reach_y: int, reach_x: int, blades: int | None, rotation: float):
+    """Offsets (dy, dx) with |dy| <= reach_y, |dx| <= reach_x, grouped by their weight function.
+
+    Returns a tuple of classes ``(k, l, ring, offsets)``: k the aperture factor (1.0 round), l the
+    distance, ring = max(|dx|, |dy|) (the source needs floor(r) + 1 >= ring), offsets a tuple of (dy, dx).
+    Offsets of one class share the weight w(r) exactly (same k and l as float64 values). The order is
+    fixed, so the summation order and hence the result bits are too.
+    """
+    classes: dict[tuple, list[tuple[int, int]]] = {}
+    for dy in range(-reach_y, reach_y + 1):
+        for dx in range(-reach_x, reach_x + 1):
+            if blades is None:
+                k = 1.0
+            else:
+                k = float(
+                    polygon_aperture_factor(
+                        torch.tensor(float(dx), dtype=torch.float64),
+                        torch.tensor(float(dy), dtype=torch.float64),
+                        blades,
+                        rotation,
+                    )
+                )
+            a, b = sorted((abs(dx), abs(dy)))
+            classes.setdefault((b, a, k), []).append((dy, dx))
+    plan = []
+    for (b, a, k), offsets in sorted(classes.items()):
+        plan.append((k, math.hypot(a, b), b, tuple(offsets)))
+    return tuple(plan)
+
+
+def _slices(dy: int, dx: int, H: int, W: int):
+    """Target and source slices for offset (dy, dx) = target - source, clipped to the image."""
+    ty = slice(max(0, dy), H + min(0, dy))
+    tx = slice(max(0, dx), W + min(0, dx))
+    sy = slice(max(0, -dy), H + min(0, -dy))
+    sx = slice(max(0, -dx), W + min(0, -dx))
+    return ty, tx, sy, sx
+
+
+def _class_weight(r: Tensor, inv: Tensor, k: float, l: float, ring: int, with_grad: bool):
+    """Weight w(r) (and dw/dr) of one offset class on the source map r, masked to r's own window.
+
+    w = (0.5 + 0.5 T) inv with T = tanh(4 (r k - l)), inv = 1/(r^2 + 0.2);
+    dw/dr = 2 k (1 - T^2) inv - (1 + T) r inv^2.
+    """
+    t = torch.tanh(r * (SOFT_EDGE_SLOPE * k) - SOFT_EDGE_SLOPE * l)
+    one_plus_t = t + 1.0
+    w = one_plus_t * inv
+    w.mul_(0.5)
+    dw = None
+    if with_grad:
+        # 2 k (1 - T^2) inv - (1 + T) r inv^2 = inv [2 k (1 - T)(1 + T) - (1 + T) r inv]
+        dw = one_plus_t * (2.0 * k * (1.0 - t) - r * inv)
+        dw.mul_(inv)
+    if ring >= 2:  # window test floor(r) + 1 >= ring  <=>  r >= ring - 1 (ring - 1 is an integer)
+        outside = r < (ring - 1)
+        w.masked_fill_(outside, 0.0)
+        if dw is not None:
+            dw.masked_fill_(outside, 0.0)
+    return w, dw
+
+
+class _ScatterAccumulate(torch.autograd.Function):
+    """(linear (B,H,W,C), r (B,H,W)) -> (B,H,W,C+1): [sum_i w_ij C_i, sum_i w_ij] per target j."""
+
+    @staticmethod
+    def forward(ctx, linear: Tensor, r: Tensor, plan):
+        B, H, W, C = linear.shape
+        inv = 1.0 / (r * r + RADIUS_SQ_OFFSET)
+        acc = torch.zeros((B, H, W, C + 1), dtype=linear.dtype, device=linear.device)
+        src = torch.empty_like(acc)
+        for k, l, ring, offsets in plan:
+            w, _ = _class_weight(r, inv, k, l, ring, with_grad=False)
+            torch.mul(linear, w.unsqueeze(-1), out=src[..., :C])
+            src[..., C] = w
+            for dy, dx in offsets:
+                ty, tx, sy, sx = _slices(dy, dx, H, W)
+                acc[:, ty, tx].add_(src[:, sy, sx])
+        ctx.save_for_backward(linear, r)
+        ctx.plan = plan
+        return acc
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad_acc: Tensor):
+        linear, r = ctx.saved_tensors
+        plan = ctx.plan
+        B, H, W, C = linear.shape
+        need_lin, need_r = ctx.needs_input_grad[0], ctx.needs_input_grad[1]
+        grad_acc = grad_acc.contiguous()
+        inv = 1.0 / (r * r + RADIUS_SQ_OFFSET)
+        grad_lin = torch.zeros_like(linear) if need_lin else None
+        grad_r = torch.zeros_like(r) if need_r else None
+        gsum = torch.empty((B, H, W, C + 1), dtype=linear.dtype, device=linear.device)
+        for k, l, ring, offsets in plan:
+            # gsum[q] = sum over offsets o of the class of grad_acc[q + o] (the source's targets)
+            gsum.zero_()
+            for dy, dx in offsets:
+                ty, tx, sy, sx = _slices(dy, dx, H, W)
+                gsum[:, sy, sx].add_(grad_acc[:, ty, tx])
+            w, dw = _class_weight(r, inv, k, l, ring, with_grad=need_r)
+            g_num = gsum[..., :C]
+            if need_lin:
+                grad_lin.addcmul_(g_num, w.unsqueeze(-1))
+            if need_r:
+                s = (g_num * linear).sum(-1)
+                s.add_(gsum[..., C])
+                grad_r.addcmul_(s, dw)
+        return grad_lin, grad_r, None
+
+
+def _to_linear(radiance: Tensor, gamma: float) -> Tensor:
+    """C^gamma (gamma < 1: radiance clamped at ROOT_MIN_RADIANCE first, see there)."""
+    if gamma == 1:
+        return radiance
+    if gamma < 1:
+        return radiance.clamp_min(ROOT_MIN_RADIANCE) ** gamma
+    return radiance**gamma
+
+
+def _from_linear(num: Tensor, den: Tensor, gamma: float) -> Tensor:
+    """(num / den)^(1/gamma) with the root guard of ROOT_MIN_RADIANCE (none for gamma == 1)."""
+    x = num / den
+    if gamma == 1:
+        return x
+    return x.clamp_min(_root_floor(gamma, x.dtype)) ** (1.0 / gamma)
+
+
+def _plan_for(defocus: Tensor, blades, rotation):
+    _, H, W = defocus.shape
+    reach = scatter_reach(defocus)
+    return _offset_plan(min(reach, H - 1), min(reach, W - 1), None if blades is None else int(blades), float(rotation))
+
+
+def scatter_defocus(
+    radiance: Tensor,
+    defocus: Tensor,
+    *,
+    gamma: float,
+    blades: int | None = None,
+    rotation: float = 0.0,
+) -> Tensor:
+    """Scatter radiance by a signed per-pixel defocus radius (DoF-NeRF Algorithm 1, exact).
+
+    Args:
+        radiance: (B, H, W, C) float32/float64, >= 0 (concentrated radiance, channels last).
+        defocus: (B, H, W) same dtype and device, signed CoC radius S in pixels (r = |S|).
+        gamma: > 0, the gamma of the linearisation C^gamma (released trainer 2, render helpers 4).
+        blades: None for the round aperture, or n >= 3 for the regular n-gon of Eq. 9.
+        rotation: polygon rotation phi in radians (vertices at atan2(dy, dx) = -phi + 2 pi j / n).
+
+    Returns:
+        (B, H, W, C), differentiable w.r.t. ``radiance`` and ``defocus`` (both kernels). Deterministic.
+
+    Cost: one pass per offset in [-R, R]^2, R = ``scatter_reach(defocus)`` clipped to the image; all radii
+    0 gives 9 offsets. Memory: O(B H W C), independent of R. Raises ValueError naming the argument for
+    wrong shapes, dtypes, devices, NaN/inf, negative radiance, gamma <= 0 or blades < 3.
+    """
+    _check_inputs(radiance, defocus, gamma, blades, rotation)
+    gamma = float(gamma)
+    plan = _plan_for(defocus, blades, rotation)
+    linear = _to_linear(radiance, gamma)
+    acc = _ScatterAccumulate.apply(linear, defocus.abs(), plan)
+    C = radiance.shape[-1]
+    return _from_linear(acc[..., :C], acc[..., C:], gamma)
+
+
+def scatter_defocus_simple(
+    radiance: Tensor,
+    defocus: Tensor,
+    *,
+    gamma: float,
+    blades: int | None = None,
+    rotation: float = 0.0,
+) -> Tensor:
+    """Same result as :func:`scatter_defocus`: plain autograd, one offset at a time, no classes.
+
+    The slow-but-simple gather: for each offset o in [-R, R]^2 the shifted sources are weighted with the
+    literal window test ``floor(r) + 1 >= max(|o|)`` and added out of place. Memory grows with the
+    autograd graph (O(R^2 B H W)); meant for tests and small inputs.
+    """
+    _check_inputs(radiance, defocus, gamma, blades, rotation)
+    gamma = float(gamma)
+    B, H, W, C = radiance.shape
+    reach = scatter_reach(defocus)
+    ry, rx = min(reach, H - 1), min(reach, W - 1)
+    linear = _to_linear(radiance, gamma)
+    r = defocus.abs()
+    half_width = torch.floor(r) + 1
+    num = torch.zeros_like(linear)
+    den = torch.zeros_like(r)
+    for dy in range(-ry, ry + 1):
+        for dx in range(-rx, rx + 1):
+            ty, tx, sy, sx = _slices(dy, dx, H, W)
+            r_s = r[:, sy, sx]
+            inside = half_width[:, sy, sx] >= max(abs(dx), abs(dy))
+            k = 1.0 if blades is None else float(polygon_aperture_factor(float(dx), float(dy), int(blades), float(rotation)))
+            l = math.hypot(dx, dy)
+            w = (0.5 + 0.5 * torch.tanh(SOFT_EDGE_SLOPE * (r_s * k - l))) / (r_s * r_s + RADIUS_SQ_OFFSET)
+            w = torch.where(inside, w, torch.zeros_like(w))
+            pad = (tx.start, W - tx.stop, ty.start, H - ty.stop)
+            den = den + torch.nn.functional.pad(w, pad)
+            contrib = (w.unsqueeze(-1) * linear[:, sy, sx]).permute(0, 3, 1, 2)
+            num = num + torch.nn.functional.pad(contrib, pad).permute(0, 2, 3, 1)
+    return _from_linear(num, den.unsqueeze(-1), gamma)
