@@ -35,7 +35,7 @@ def instantiate(node: Any, key: str, **kwargs: Any) -> Any:
         raise ConfigError(f"cannot build '{key}' ({target}): {cause}") from None
     try:
         return factory(**kwargs)
-    except TypeError as exc:
+    except (TypeError, ValueError) as exc:
         raise ConfigError(f"cannot build '{key}' ({target}): {exc}") from None
 
 
@@ -75,11 +75,22 @@ def group_choice(cfg: DictConfig, group: str, default: str = "?") -> str:
     return str(choices.get(group, default))
 
 
+def plain_config(cfg: DictConfig, *, skip: Sequence[str] = ("hydra",)) -> dict:
+    """The config as a plain, resolved dict without the ``hydra`` node (and other ``skip`` keys)."""
+    out = {}
+    for key in cfg:
+        if key in skip:
+            continue
+        node = cfg[key]
+        out[key] = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
+    return out
+
+
 def config_hash(cfg: DictConfig) -> str:
-    """Short sha256 of the resolved config without the ``hydra`` node (the run's identity)."""
-    container = OmegaConf.to_container(cfg, resolve=True)
-    if isinstance(container, dict):
-        container.pop("hydra", None)
+    """Short sha256 of the resolved config without ``hydra``, run folder names and resume/force flags
+    (the run's identity: two runs with equal hashes train the same thing)."""
+    container = plain_config(cfg, skip=("hydra", "output_root", "resume", "force", "threads"))
+    container.get("train", {}).pop("stop_at_step", None)
     text = json.dumps(container, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
 

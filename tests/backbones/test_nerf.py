@@ -73,8 +73,8 @@ def test_field_evals_counts():
 def _kill_density(model):
     with torch.no_grad():
         for field in (model.coarse, model.fine):
-            field.density_feature.weight[0].zero_()
-            field.density_feature.bias[0] = -10.0  # relu -> 0 everywhere
+            field.density.weight.zero_()
+            field.density.bias.fill_(-10.0)  # relu -> 0 everywhere
 
 
 @pytest.mark.parametrize("training", [False, True])

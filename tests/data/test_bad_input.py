@@ -211,7 +211,15 @@ _special = st.sampled_from([np.nan, np.inf, -np.inf, 0.0, -1.0, 1e-300, 1e300, -
 def corrupted_arrays(draw):
     n = 3
     valid = encode_poses_bounds(fixture_poses(n), 24, 32, 30.0, fixture_bounds(n))
-    mode = draw(st.sampled_from(["entries", "shape", "random", "bounds"]))
+    mode = draw(st.sampled_from(["entries", "shape", "random", "bounds", "centres"]))
+    if mode == "centres":  # well-formed rotations; camera centres and bounds of any finite magnitude
+        array = valid.copy()
+        mags = st.floats(-1e6, 1e6, allow_nan=False) | st.floats(-1e300, 1e300, allow_nan=False)
+        array[:, [3, 8, 13]] = np.array(draw(st.lists(mags, min_size=3 * n, max_size=3 * n))).reshape(n, 3)
+        nears = st.floats(1e-3, 1e3) | st.floats(1e-300, 1e300)
+        near = np.array(draw(st.lists(nears, min_size=n, max_size=n)))
+        array[:, 15], array[:, 16] = near, near * draw(st.floats(1.01, 1e6))
+        return array
     if mode == "entries":
         array = valid.copy()
         for _ in range(draw(st.integers(1, 4))):

@@ -204,3 +204,20 @@ def test_any_image_suffix_and_sorted_names(tmp_path):
     scene = load_scene(root, layout="llff", holdout=2)
     assert [os.path.basename(p) for p in scene.extras["files"]["f11"]] == ["a.png", "b.jpg", "c.bmp"]
     np.testing.assert_allclose(scene.images[0].numpy(), read_image(root / "images" / "a.png"))
+
+
+def test_cache_is_refreshed_when_source_images_change(tmp_path):
+    root = tmp_path / "s"
+    write_scene(root, n=3, layout="llff")
+    os.chmod(root, stat.S_IRUSR | stat.S_IXUSR)
+    try:
+        first = load_scene(root, layout="llff", factor=2, holdout=2)
+        os.chmod(root / "images", stat.S_IRWXU)
+        from dofnerf.io import write_png
+
+        write_png(root / "images" / "001.png", np.zeros((FIXTURE_H, FIXTURE_W, 3), np.uint8))
+        second = load_scene(root, layout="llff", factor=2, holdout=2)
+    finally:
+        os.chmod(root, stat.S_IRWXU)
+    assert first.extras["image_folder"] != second.extras["image_folder"]
+    assert second.images[1].abs().max() == 0 and first.images[1].abs().max() > 0

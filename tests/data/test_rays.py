@@ -139,3 +139,11 @@ def test_make_rays_float64_stays_float64():
         height=H, width=W, focal_px=FOCAL, ndc=True, ndc_near=NEAR, near=0.0, far=1.0,
     )
     assert rays.origins.dtype == torch.float64 and math.isclose(rays.ndc_near, NEAR)
+
+
+def test_rays_go_through_pixel_centres():
+    # continuous image point (W/2, H/2) is the principal point: index coordinate W/2 - 0.5
+    axis = camera_directions(torch.tensor([[W / 2 - 0.5, H / 2 - 0.5]], dtype=torch.float64), H, W, FOCAL)
+    torch.testing.assert_close(axis, torch.tensor([[0.0, 0.0, -1.0]], dtype=torch.float64))
+    corner = camera_directions(torch.tensor([[0, 0]]), H, W, FOCAL)  # top-left pixel: left and up
+    torch.testing.assert_close(corner, torch.tensor([[(0.5 - W / 2) / FOCAL, (H / 2 - 0.5) / FOCAL, -1.0]]))

@@ -9,6 +9,8 @@ Examples::
 
 from __future__ import annotations
 
+import sys
+
 import hydra
 from omegaconf import DictConfig
 
@@ -18,15 +20,36 @@ from dofnerf.cli._common import prepare_hydra, user_errors_exit
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
 @user_errors_exit
 def _app(cfg: DictConfig) -> None:
-    from dofnerf.lit.run import train_run
+    from dofnerf.errors import DofnerfError
+    from dofnerf.lit.run import mark_failed, train_run
 
-    metrics = train_run(cfg)
+    try:
+        metrics = train_run(cfg)
+    except DofnerfError as exc:
+        if not _is_multirun():
+            raise
+        # in a sweep one bad cell must not stop the others: record it, report it, go on
+        path = mark_failed(cfg, str(exc))
+        print(f"error: {exc} (cell marked failed: {path})", file=sys.stderr)
+        return
+    if metrics.get("status") != "finished":
+        return
     m = metrics["metrics"]
     lpips = "n/a" if m["lpips"] is None else f"{m['lpips']:.4f}"
     print(
         f"done: {metrics['identity']['method']} on {metrics['identity']['scene']}: "
         f"PSNR {m['psnr']:.3f}  SSIM {m['ssim']:.4f}  LPIPS {lpips}  -> {metrics['identity']['run_dir']}"
     )
+
+
+def _is_multirun() -> bool:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        return HydraConfig.get().mode == RunMode.MULTIRUN
+    except Exception:  # noqa: BLE001
+        return False
 
 
 def main() -> None:

@@ -7,11 +7,11 @@ defaults:
   - backbone: nerf
   - method: dof
   - lens: learn_both
+  - trainer: default
+  - launcher: sequential
   - profile: cpu
   # per-backbone settings of a profile (sample counts, widths): backbone_profile/<backbone>_<profile>.yaml
   - optional backbone_profile: ${backbone}_${profile}
-  - trainer: default
-  - launcher: sequential
   - experiment: null
 
 seed: 0
@@ -39,6 +39,7 @@ train:
   lr_decay_factor: 0.1  # lr * factor ** (step / lr_decay_steps), the counter is not reset at the phase switch
   grad_clip: null
   precision: 32-true
+  stop_at_step: null    # stop (with a checkpoint) after this step; rerun the same command to resume
 
 eval:
   lpips_net: alex       # alex | vgg; LPIPS is null (with a notice) when the ImageNet weights are not cached

@@ -13,7 +13,7 @@ def scene_folder(data: Mapping[str, Any]) -> Path:
     """The folder of the configured scene; built-in scenes are generated into the cache once."""
     kind = data.get("kind")
     if kind == "builtin":
-        from dofnerf.data.scenes import builtin_scene_path
+        from dofnerf.data.scenes.generate import builtin_scene_path
 
         return Path(
             builtin_scene_path(
@@ -46,9 +46,10 @@ def scene_folder(data: Mapping[str, Any]) -> Path:
 def load_scene_from_config(data: Mapping[str, Any]) -> SceneData:
     """Load the configured scene into working units (see :func:`dofnerf.data.llff.load_scene`)."""
     from dofnerf.data.llff import load_scene
+    from dofnerf.data.sparse import DEFAULT_COUNT, attach_sparse_points
 
     folder = scene_folder(data)
-    return load_scene(
+    scene = load_scene(
         folder,
         layout=str(data.get("layout", "triplet")),
         factor=int(data.get("factor", 1)),
@@ -56,4 +57,14 @@ def load_scene_from_config(data: Mapping[str, Any]) -> SceneData:
         train_mix=str(data.get("train_mix", "alternate")),
         ndc=bool(data.get("ndc", True)),
         name=str(data["scene"]),
+    )
+    # data.sparse_points: none | colmap (the folder's sparse_points.npz) | groundtruth (depth maps -> points)
+    return attach_sparse_points(
+        scene,
+        folder,
+        data.get("sparse_points", "none"),
+        builtin=data.get("kind") == "builtin",
+        count=int(data.get("sparse_points_count", DEFAULT_COUNT)),
+        seed=int(data.get("scene_seed", 0)),
+        holdout=int(data.get("holdout", 8)),
     )

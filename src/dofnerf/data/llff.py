@@ -275,8 +275,16 @@ def cache_root() -> Path:
 
 
 def _cache_folder(root: Path, factor: int) -> Path:
-    key = hashlib.sha1(str(root.resolve()).encode()).hexdigest()[:16]
-    return cache_root() / f"{root.name}-{key}" / f"images_{factor}"
+    """Cache folder for ``root``'s images at ``factor``: keyed by the absolute path and the name, size
+    and modification time of every source image, so edited source images are resized afresh."""
+    digest = hashlib.sha1(str(root.resolve()).encode())
+    source = root / "images"
+    for dirpath, dirnames, filenames in sorted(os.walk(source)) if source.is_dir() else []:
+        dirnames.sort()
+        for name in sorted(filenames):
+            info = (Path(dirpath) / name).stat()
+            digest.update(f"{os.path.relpath(dirpath, source)}/{name}:{info.st_size}:{info.st_mtime_ns};".encode())
+    return cache_root() / f"{root.name}-{digest.hexdigest()[:16]}" / f"images_{factor}"
 
 
 def _resize_tree(source: Path, target: Path, factor: int, subfolders: Sequence[str]) -> None:

@@ -1,9 +1,11 @@
 """Pinhole camera rays and the NDC warp, as pure functions (tensors in, tensors out).
 
-Camera convention (NeRF's ``get_rays``): pixel (x, y) (column, row; integer pixel coordinates, no
-half-pixel offset, principal point at (W / 2, H / 2)) looks along the camera-space direction
-``((x - W/2) / f, -(y - H/2) / f, -1)`` in OpenGL axes [right, up, backwards]; world directions are
-the camera-to-world rotation applied to it, origins the camera centre.
+Camera convention: pixel (x, y) (column, row; integer indices) is the square [x, x + 1) x [y, y + 1)
+of the image plane and its ray goes through its centre, so it looks along the camera-space direction
+``((x + 0.5 - W/2) / f, -(y + 0.5 - H/2) / f, -1)`` in OpenGL axes [right, up, backwards] (principal
+point at (W / 2, H / 2) in continuous coordinates). This is COLMAP's and the built-in scene
+generator's convention; NeRF's ``get_rays`` omits the 0.5 (a half-pixel principal-point shift).
+World directions are the camera-to-world rotation applied to it, origins the camera centre.
 
 NDC (NeRF's ``ndc_rays``, for forward-facing scenes in the recentred working frame): origins are first
 shifted along the ray to the plane z = -n (n = ``ndc_near``), then
@@ -26,6 +28,9 @@ NDC_MIN_ABS_DIR_Z = 1e-9
 """Smallest |d_z| of a world ray accepted by the NDC warp: guards the division by d_z (a ray parallel
 to the image plane never reaches the near plane; forward-facing cameras never produce one)."""
 
+PIXEL_CENTER = 0.5
+"""Offset from a pixel's integer index to its centre in continuous image coordinates."""
+
 VIEWDIR_MIN_NORM = 1e-12
 """Floor on the direction norm when normalising view directions (guards a zero direction)."""
 
@@ -34,13 +39,14 @@ def camera_directions(pixels_xy: Tensor, height: int, width: int, focal_px: floa
     """Camera-space ray directions.
 
     Args:
-        pixels_xy: (N, 2) pixel coordinates (x = column, y = row), float or int.
+        pixels_xy: (N, 2) pixel coordinates (x = column, y = row) in index units (the centre of
+            pixel (i, j) is (i, j)), float or int.
     Returns:
         (N, 3) directions (x, y, -1) scaled so that the z component is -1 (not unit).
     """
     xy = pixels_xy.to(torch.get_default_dtype() if not pixels_xy.is_floating_point() else pixels_xy.dtype)
-    x = (xy[:, 0] - width * 0.5) / focal_px
-    y = -(xy[:, 1] - height * 0.5) / focal_px
+    x = (xy[:, 0] + PIXEL_CENTER - width * 0.5) / focal_px
+    y = -(xy[:, 1] + PIXEL_CENTER - height * 0.5) / focal_px
     return torch.stack([x, y, -torch.ones_like(x)], dim=-1)
 
 

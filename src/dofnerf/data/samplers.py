@@ -23,7 +23,7 @@ from typing import Optional
 import torch
 from torch import Tensor
 
-from dofnerf.data.rays import image_rays, make_rays, pose_rays, scene_rays, world_z_to_ndc_t  # noqa: F401
+from dofnerf.data.rays import PIXEL_CENTER, image_rays, make_rays, pose_rays, scene_rays, world_z_to_ndc_t  # noqa: F401
 from dofnerf.data.scene import SceneData
 from dofnerf.errors import ConfigError
 
@@ -190,14 +190,15 @@ def project_points(c2w: Tensor, xyz: Tensor, height: int, width: int, focal_px: 
     Args:
         c2w: (3, 4) camera-to-world (OpenGL). xyz: (M, 3) world points.
     Returns:
-        pixels (M, 2) float (x, y) and depth (M,) along the viewing axis (positive in front).
+        pixels (M, 2) float (x, y) in pixel index units (pixel (i, j)'s centre is (i, j); subtract
+        nothing more to get rays through them) and depth (M,) along the viewing axis (positive in front).
     """
     rot, centre = c2w[:, :3], c2w[:, 3]
     cam = (xyz - centre) @ rot  # (M, 3) camera coordinates: R^T (x - c)
     depth = -cam[:, 2]
     safe = depth.clamp_min(SPARSE_MIN_DEPTH)
-    x = cam[:, 0] / safe * focal_px + width * 0.5
-    y = -cam[:, 1] / safe * focal_px + height * 0.5
+    x = cam[:, 0] / safe * focal_px + width * 0.5 - PIXEL_CENTER
+    y = -cam[:, 1] / safe * focal_px + height * 0.5 - PIXEL_CENTER
     return torch.stack([x, y], dim=-1), depth
 
 

@@ -107,3 +107,14 @@ class PhaseProgressBar(TQDMProgressBar):
         if hasattr(pl_module, "phase"):
             items["phase"] = pl_module.phase()
         return items
+
+
+class StopAtStep(L.Callback):
+    """Stop training after global step ``step`` (``train.stop_at_step``: split a run over sessions)."""
+
+    def __init__(self, step: int) -> None:
+        self.step = int(step)
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if trainer.global_step >= self.step:
+            trainer.should_stop = True

@@ -8,6 +8,7 @@ from typing import Optional
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from dofnerf.config import plain_config
 from dofnerf.errors import DofnerfError
 
 
@@ -43,7 +44,7 @@ def load_run(run_dir: str | Path, checkpoint: Optional[str | Path] = None, devic
     scene = load_scene_from_config(cfg.data)
     path = Path(checkpoint) if checkpoint else best_checkpoint(run_dir)
     check_checkpoint(str(path))
-    plain = plain_config(cfg)
+    plain = plain_config(cfg, skip=("hydra", "run_name"))
     module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     missing, unexpected = module.load_state_dict(ckpt["state_dict"], strict=False)
@@ -52,14 +53,3 @@ def load_run(run_dir: str | Path, checkpoint: Optional[str | Path] = None, devic
     module.on_load_checkpoint(ckpt)
     module.to(device).eval()
     return cfg, scene, module
-
-
-def plain_config(cfg: DictConfig) -> dict:
-    """The config as a plain dict, resolved, without the keys that need a live Hydra run."""
-    out = {}
-    for key in cfg:
-        if key in ("hydra", "run_name"):
-            continue
-        node = cfg[key]
-        out[key] = OmegaConf.to_container(node, resolve=True) if OmegaConf.is_config(node) else node
-    return out

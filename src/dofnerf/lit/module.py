@@ -219,6 +219,7 @@ class DofNerfModule(L.LightningModule):
             self._probe_inputs = (batch, target)
         parts = {name: F.mse_loss(pred, target) for name, pred in predictions.items()}
         extra_batch = dict(batch)
+        extra_batch.update(self._required_batch(step, device))
         for name, value in self.backbone.extra_losses(out, extra_batch, step=step).items():
             parts[name] = value
         loss = sum(parts.values())
@@ -226,6 +227,24 @@ class DofNerfModule(L.LightningModule):
             mse = float(parts["rgb"].detach())
             psnr_value = -10.0 * math.log10(max(mse, 1e-10))
         return loss, parts, psnr_value
+
+    def _required_batch(self, step: int, device: torch.device) -> dict:
+        """Batch entries the backbone declares in ``required_batch_keys`` (e.g. DS-NeRF's sparse depth)."""
+        extra = {}
+        for key in getattr(self.backbone, "required_batch_keys", ()):
+            if key == "sparse_depth":
+                sampler = self.datamodule.sparse_sampler
+                if sampler is None:
+                    raise DofnerfError(
+                        "this backbone needs sparse depth but the scene has none: run dofnerf-colmap on the "
+                        "scene, or set data.sparse_points=groundtruth for a built-in scene"
+                    )
+                sparse = sampler.sample(step)
+                sparse["rays"] = sparse["rays"].to(device)
+                extra[key] = {k: (v.to(device) if isinstance(v, Tensor) else v) for k, v in sparse.items()}
+            else:
+                raise DofnerfError(f"backbone requires batch key {key!r}, which the data layer does not provide")
+        return extra
 
     def scatter_patch(self, out: RenderOutput, image_index: int, height: int, width: int):
         """Blur the rendered patch of one image with its lens; returns (colours, whether scatter ran)."""

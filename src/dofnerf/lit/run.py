@@ -24,7 +24,7 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from dofnerf.api import SceneInfo
-from dofnerf.config import config_hash, group_choice, validate_train_config
+from dofnerf.config import config_hash, group_choice, plain_config, validate_train_config
 from dofnerf.errors import ConfigError, DofnerfError
 from dofnerf.io import atomic_write_json, write_png
 
@@ -98,12 +98,31 @@ def set_threads(cfg: DictConfig) -> None:
 
 
 def resolve_run_dir(cfg: DictConfig) -> Path:
+    """The run folder: Hydra's output dir in a CLI run, else ``hydra.run.dir`` of a composed config."""
     try:
         from hydra.core.hydra_config import HydraConfig
 
-        return Path(HydraConfig.get().runtime.output_dir)
+        output_dir = HydraConfig.get().runtime.output_dir
+        if output_dir:
+            return Path(output_dir)
     except Exception:  # noqa: BLE001 - composed without a Hydra run
-        return Path(cfg.output_root) / str(cfg.run_name)
+        pass
+    if "hydra" in cfg:
+        return Path(str(cfg.hydra.run.dir))
+    return Path(str(cfg.output_root)) / str(cfg.run_name)
+
+
+def save_config_copy(cfg: DictConfig, run_dir: Path) -> None:
+    """Write ``.hydra/config.yaml`` when the run was not started by Hydra (library / test use), so that
+    dofnerf-eval and dofnerf-render can load it."""
+    path = run_dir / ".hydra" / "config.yaml"
+    if path.is_file():
+        return
+    from dofnerf.io import atomic_write_text
+
+    plain = plain_config(cfg)
+    plain["run_name"] = str(cfg.run_name)
+    atomic_write_text(path, OmegaConf.to_yaml(OmegaConf.create(plain)))
 
 
 def find_resume_checkpoint(cfg: DictConfig, run_dir: Path) -> Optional[str]:
@@ -139,7 +158,7 @@ def train_run(cfg: DictConfig) -> dict:
 
     from dofnerf.data.datamodule import DofDataModule
     from dofnerf.data.from_config import load_scene_from_config
-    from dofnerf.lit.callbacks import AtomicCheckpointIO, CurveCallback, PhaseProgressBar
+    from dofnerf.lit.callbacks import AtomicCheckpointIO, CurveCallback, PhaseProgressBar, StopAtStep
     from dofnerf.lit.module import DofNerfModule
 
     validate_train_config(cfg)
@@ -152,6 +171,9 @@ def train_run(cfg: DictConfig) -> dict:
 
         print(f"{run_dir}: already finished (metrics.json present); pass force=true to train again")
         return json.loads(metrics_path.read_text())
+    save_config_copy(cfg, run_dir)
+    if (run_dir / FAILED_FILE).is_file():
+        (run_dir / FAILED_FILE).unlink()  # a new attempt; written again if it fails again
     started = time.perf_counter()
     L.seed_everything(int(cfg.seed), workers=True, verbose=False)
 
@@ -171,8 +193,7 @@ def train_run(cfg: DictConfig) -> dict:
         num_pretrain_steps=int(train.pretrain_steps),
     )
     datamodule.setup()
-    plain = OmegaConf.to_container(cfg, resolve=True)
-    plain.pop("hydra", None)
+    plain = plain_config(cfg)
     module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
 
     ckpt_path = find_resume_checkpoint(cfg, run_dir)
@@ -198,6 +219,8 @@ def train_run(cfg: DictConfig) -> dict:
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
     enable_bar = bool(trainer_kwargs.pop("enable_progress_bar", True))
     callbacks = [curve, checkpoint]
+    if train.get("stop_at_step") is not None:
+        callbacks.append(StopAtStep(int(train.stop_at_step)))
     if enable_bar:
         callbacks.append(PhaseProgressBar(refresh_rate=max(1, int(train.steps) // 200)))
     trainer = L.Trainer(
@@ -205,7 +228,8 @@ def train_run(cfg: DictConfig) -> dict:
         default_root_dir=str(run_dir),
         callbacks=callbacks,
         logger=[
-            CSVLogger(str(run_dir), name="logs", version=""),
+            # one CSV folder per session (a resumed run must not overwrite the earlier session's log)
+            CSVLogger(str(run_dir), name="logs", version=f"csv-{len(list((run_dir / 'logs').glob('csv-*')))}"),
             TensorBoardLogger(str(run_dir), name="logs", version="tb", default_hp_metric=False),
         ],
         plugins=[AtomicCheckpointIO()],
@@ -218,9 +242,24 @@ def train_run(cfg: DictConfig) -> dict:
     )
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
     if module.global_step < int(train.steps):
+        if train.get("stop_at_step") is not None:
+            trainer.save_checkpoint(str(run_dir / "checkpoints" / "last.ckpt"))
+            print(f"stopped at step {module.global_step} (train.stop_at_step); rerun to resume")
+            return {"status": "stopped", "steps": int(module.global_step)}
         raise DofnerfError(f"training stopped at step {module.global_step} of {train.steps}")
     return finish_run(cfg, module, scene, run_dir, curve=curve.points, wall_seconds=time.perf_counter() - started,
                       train_seconds=curve.train_seconds)
+
+
+FAILED_FILE = "failed.json"
+
+
+def mark_failed(cfg: DictConfig, message: str) -> Path:
+    """Record a failed cell (``failed.json`` in its run folder) so reports can list and rerun it."""
+    run_dir = resolve_run_dir(cfg)
+    path = run_dir / FAILED_FILE
+    atomic_write_json(path, {"status": "failed", "error": message, "config_hash": config_hash(cfg)})
+    return path
 
 
 def lens_report(module, scene) -> Optional[dict]:

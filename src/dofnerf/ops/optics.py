@@ -1,6 +1,7 @@
 """Thin-lens optics: circle of confusion, aperture parameter K, defocus radius, polygonal apertures.
 
-Pure functions on tensors (python floats are accepted wherever a tensor is, and broadcast as usual).
+Pure functions on tensors (python numbers are accepted wherever a tensor is, taken as float64 0-d
+tensors, and broadcast as usual: a 0-d tensor keeps the dtype of a dimensioned tensor it meets).
 Units:
 
 - lengths (``focal_length``, ``aperture_diameter``, ``depth``, ``focus_distance``) share one unit
@@ -33,6 +34,11 @@ __all__ = [
 ]
 
 
+def _t(x: Tensor | float) -> Tensor:
+    """Tensors pass through; python numbers become float64 0-d tensors (no float32 rounding)."""
+    return x if isinstance(x, Tensor) else torch.tensor(float(x), dtype=torch.float64)
+
+
 def coc_diameter_exact(
     depth: Tensor | float,
     focus_distance: Tensor | float,
@@ -52,9 +58,8 @@ def coc_diameter_exact(
         No clamps: ``depth`` must be positive and ``focus_distance != focal_length`` (a lens focused at
         its own focal length images at infinity; the formula has a pole there).
     """
-    h = torch.as_tensor(depth)
-    F = torch.as_tensor(focus_distance, dtype=h.dtype if h.is_floating_point() else None)
-    return focal_length * aperture_diameter * (F - h).abs() / (h * (F - focal_length))
+    h, F = _t(depth), _t(focus_distance)
+    return _t(focal_length) * aperture_diameter * (F - h).abs() / (h * (F - focal_length))
 
 
 def coc_diameter_approx(
@@ -68,9 +73,8 @@ def coc_diameter_approx(
     Linear in disparity 1/h, which is why the defocus radius is ``K (d - d_F)``. Same arguments and
     units as :func:`coc_diameter_exact`; the ratio exact/approx is ``F / (F - f)``.
     """
-    h = torch.as_tensor(depth)
-    F = torch.as_tensor(focus_distance, dtype=h.dtype if h.is_floating_point() else None)
-    return focal_length * aperture_diameter * (1.0 / F - 1.0 / h).abs()
+    h, F = _t(depth), _t(focus_distance)
+    return _t(focal_length) * aperture_diameter * (1.0 / F - 1.0 / h).abs()
 
 
 def aperture_K_from_lens(focal_px: Tensor | float, aperture_diameter: Tensor | float) -> Tensor:
@@ -79,29 +83,31 @@ def aperture_K_from_lens(focal_px: Tensor | float, aperture_diameter: Tensor | f
     Eq. 8 in pixels gives the CoC *diameter* ``f_px D |d - d_F|``; K is the slope of the *radius*,
     hence the factor 1/2. ``aperture_diameter`` is in the scene's length unit (disparity is 1/that unit).
     """
-    return torch.as_tensor(focal_px) * aperture_diameter / 2.0
+    return _t(focal_px) * aperture_diameter / 2.0
 
 
 def aperture_diameter_from_K(K: Tensor | float, focal_px: Tensor | float) -> Tensor:
     """Inverse of :func:`aperture_K_from_lens`: ``D = 2 K / f_px`` (scene length units)."""
-    return 2.0 * torch.as_tensor(K) / focal_px
+    return 2.0 * _t(K) / focal_px
 
 
 def f_number_from_aperture_diameter(
     focal_length: Tensor | float, aperture_diameter: Tensor | float
 ) -> Tensor:
     """f-number ``N = f / D`` (focal length and aperture diameter in the same unit)."""
-    return torch.as_tensor(focal_length) / aperture_diameter
+    return _t(focal_length) / aperture_diameter
 
 
 def aperture_diameter_from_f_number(focal_length: Tensor | float, f_number: Tensor | float) -> Tensor:
     """Aperture diameter ``D = f / N`` (same unit as ``focal_length``)."""
-    return torch.as_tensor(focal_length) / f_number
+    return _t(focal_length) / f_number
 
 
 def _per_batch(value: Tensor | float, like: Tensor, name: str) -> Tensor:
     """Make a scalar or (B,) value broadcast over ``like`` of shape (B, ...)."""
-    t = torch.as_tensor(value, device=like.device)
+    if not isinstance(value, Tensor):
+        return torch.tensor(float(value), dtype=like.dtype, device=like.device)
+    t = value
     if not t.is_floating_point():
         t = t.to(like.dtype)
     if t.ndim == 0:

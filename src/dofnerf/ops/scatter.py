@@ -62,6 +62,8 @@ __all__ = [
     "SOFT_EDGE_SLOPE",
     "RADIUS_SQ_OFFSET",
     "ROOT_MIN_RADIANCE",
+    "MAX_DEFOCUS_RADIUS",
+    "CHUNK_ELEMENTS",
 ]
 
 SOFT_EDGE_SLOPE = 4.0
@@ -82,6 +84,13 @@ epsilon on x so the bias it adds is the same (<= 1e-5) for every gamma (a fixed 
 gamma = 4 outputs at 3.2e-3). Not applied when gamma == 1 (no root). For gamma < 1 the power C^gamma
 itself has an infinite slope at C = 0, so radiance is clamped at this floor before the power there.
 """
+
+
+MAX_DEFOCUS_RADIUS = 1e6
+"""Largest accepted |defocus| in pixels. Guards 1/(r^2 + 0.2): in float32, r^2 overflows near 1.8e19 and
+the weights underflow long before (r ~ 1e18 gives 1e-36), which would make the normaliser 0 and the
+output NaN. No image is a million pixels wide, so a larger radius is a bug upstream (a runaway K) and
+raises ValueError instead of being silently clamped."""
 
 
 def _root_floor(gamma: float, dtype: torch.dtype) -> float:
@@ -135,6 +144,8 @@ def _check_inputs(radiance, defocus, gamma, blades, rotation) -> None:
         raise ValueError(f"rotation must be a finite real number (radians), got {rotation!r}")
     if not bool(torch.isfinite(defocus).all()):
         raise ValueError("defocus contains NaN or inf")
+    if bool((defocus.abs() > MAX_DEFOCUS_RADIUS).any()):
+        raise ValueError(f"defocus has |radius| > MAX_DEFOCUS_RADIUS = {MAX_DEFOCUS_RADIUS:g} pixels")
     if not bool(torch.isfinite(radiance).all()):
         raise ValueError("radiance contains NaN or inf")
     if bool((radiance < 0).any()):
@@ -196,76 +207,155 @@ def _slices(dy: int, dx: int, H: int, W: int):
     return ty, tx, sy, sx
 
 
-def _class_weight(r: Tensor, inv: Tensor, k: float, l: float, ring: int, with_grad: bool):
-    """Weight w(r) (and dw/dr) of one offset class on the source map r, masked to r's own window.
+CHUNK_ELEMENTS = 1 << 22
+"""Memory bound of the fast path: at most this many elements per (classes, B, H, W, C+1) work buffer
+(16 MiB in float32). Offset classes are processed in chunks that fit; a chunk holds at least one class."""
 
-    w = (0.5 + 0.5 T) inv with T = tanh(4 (r k - l)), inv = 1/(r^2 + 0.2);
-    dw/dr = 2 k (1 - T^2) inv - (1 + T) r inv^2.
+
+def _class_weights(r: Tensor, inv: Tensor, k: Tensor, l: Tensor, lower: Tensor, with_grad: bool):
+    """Weights w (and dw/dr) of a chunk of offset classes on the source map r, masked to r's window.
+
+    r, inv: (B, H, W); k, l, lower: (G, 1, 1, 1) per class (aperture factor, distance, and the smallest
+    radius whose window reaches the class: ring - 1, since floor(r) + 1 >= ring <=> r >= ring - 1 for
+    the integer ring). Returns (G, B, H, W) tensors:
+    w = (0.5 + 0.5 T) inv with T = tanh(4 (r k - l)), inv = 1/(r^2 + 0.2), evaluated as
+    sigmoid(8 (r k - l)) inv (the same function; 1 + tanh(z) cancels catastrophically in float32 for
+    z << 0, e.g. a 1e-4 relative error at the r = 0 neighbours, sigmoid does not);
+    dw/dr = 2 k (1 - T^2) inv - (1 + T) r inv^2 = 8 k s (1 - s) inv - 2 s r inv^2, s the sigmoid.
     """
-    t = torch.tanh(r * (SOFT_EDGE_SLOPE * k) - SOFT_EDGE_SLOPE * l)
-    one_plus_t = t + 1.0
-    w = one_plus_t * inv
-    w.mul_(0.5)
+    z = torch.addcmul(l * (-2.0 * SOFT_EDGE_SLOPE), r, k * (2.0 * SOFT_EDGE_SLOPE))
+    s = torch.sigmoid(z)
+    inside = r >= lower
+    w = s * inv
+    w.mul_(inside)
     dw = None
     if with_grad:
-        # 2 k (1 - T^2) inv - (1 + T) r inv^2 = inv [2 k (1 - T)(1 + T) - (1 + T) r inv]
-        dw = one_plus_t * (2.0 * k * (1.0 - t) - r * inv)
-        dw.mul_(inv)
-    if ring >= 2:  # window test floor(r) + 1 >= ring  <=>  r >= ring - 1 (ring - 1 is an integer)
-        outside = r < (ring - 1)
-        w.masked_fill_(outside, 0.0)
-        if dw is not None:
-            dw.masked_fill_(outside, 0.0)
+        one_minus_s = torch.sigmoid(z.neg_())
+        dw = one_minus_s.mul_(k * (2.0 * SOFT_EDGE_SLOPE)).sub_(r * inv * 2.0)
+        dw.mul_(w).mul_(inside)
     return w, dw
 
 
+def _offset_views(padded: Tensor, H: int, W: int) -> list[Tensor]:
+    """All (B, H, W, C1) windows of a (B, H + 2 Ry, W + 2 Rx, C1) buffer, row-major in (dy, dx).
+
+    View number (dy + Ry) (2 Rx + 1) + (dx + Rx) is ``padded[:, Ry + dy : Ry + dy + H, Rx + dx : ...]``:
+    the targets of the sources q (unpadded coordinates) under offset (dy, dx). Built in C++ by unfold
+    and unbind (no copies, no per-view python indexing).
+    """
+    v = padded.unfold(1, H, 1).unfold(2, W, 1).permute(1, 2, 0, 4, 5, 3)
+    return [t for row in v.unbind(0) for t in row.unbind(0)]
+
+
+def _add_pairs(dst: list[Tensor], src: list[Tensor]) -> None:
+    """dst[i] += src[i] in list order (destinations overlap, so strictly sequential)."""
+    if not dst:
+        return
+    if dst[0].device.type == "cpu":
+        # CPU foreach is a C++ loop of in-place adds in list order (same result as the loop below).
+        torch._foreach_add_(dst, src)
+    else:
+        # CUDA foreach may run all pairs concurrently; overlapping destinations need the plain loop.
+        for d, s_ in zip(dst, src):
+            d.add_(s_)
+
+
+def _plan_tensors(plan, reach_x: int, like: Tensor):
+    """Per-class constants as (n, 1, 1, 1) tensors and, per class, the flat view indices of its offsets."""
+    shape = (len(plan), 1, 1, 1)
+    k = torch.tensor([c[0] for c in plan], dtype=like.dtype, device=like.device).reshape(shape)
+    l = torch.tensor([c[1] for c in plan], dtype=like.dtype, device=like.device).reshape(shape)
+    lower = torch.tensor([c[2] - 1 for c in plan], dtype=like.dtype, device=like.device).reshape(shape)
+    ry = max(abs(o[0]) for c in plan for o in c[3])
+    view_index = [[(dy + ry) * (2 * reach_x + 1) + (dx + reach_x) for dy, dx in c[3]] for c in plan]
+    return k, l, lower, view_index
+
+
+def _chunks(n_classes: int, per_class: int):
+    step = max(1, CHUNK_ELEMENTS // max(1, per_class))
+    return [(a, min(n_classes, a + step)) for a in range(0, n_classes, step)]
+
+
 class _ScatterAccumulate(torch.autograd.Function):
-    """(linear (B,H,W,C), r (B,H,W)) -> (B,H,W,C+1): [sum_i w_ij C_i, sum_i w_ij] per target j."""
+    """(linear (B,H,W,C), r (B,H,W)) -> (B,H,W,C+1): [sum_i w_ij C_i, sum_i w_ij] per target j.
+
+    Backward: with g the incoming (B,H,W,C+1) gradient and G_c[q] = sum over the offsets o of class c of
+    g[q + o] (what source q's targets send back), dL/dC_q = sum_c w_c[q] G_c[q, :C] and
+    dL/dr_q = sum_c dw_c[q] (G_c[q, :C] . C_q + G_c[q, C]). When all classes fit in one chunk (small
+    patches, the training case) the forward keeps w and dw ((classes, B, H, W), bounded by
+    CHUNK_ELEMENTS); otherwise the backward recomputes them chunk by chunk.
+    """
 
     @staticmethod
-    def forward(ctx, linear: Tensor, r: Tensor, plan):
+    def forward(ctx, linear: Tensor, r: Tensor, plan, reach_y: int, reach_x: int):
         B, H, W, C = linear.shape
+        C1 = C + 1
+        k, l, lower, view_index = _plan_tensors(plan, reach_x, linear)
         inv = 1.0 / (r * r + RADIUS_SQ_OFFSET)
-        acc = torch.zeros((B, H, W, C + 1), dtype=linear.dtype, device=linear.device)
-        src = torch.empty_like(acc)
-        for k, l, ring, offsets in plan:
-            w, _ = _class_weight(r, inv, k, l, ring, with_grad=False)
+        acc_p = torch.zeros((B, H + 2 * reach_y, W + 2 * reach_x, C1), dtype=linear.dtype, device=linear.device)
+        targets = _offset_views(acc_p, H, W)
+        chunks = _chunks(len(plan), B * H * W * C1)
+        keep = len(chunks) == 1 and (ctx.needs_input_grad[0] or ctx.needs_input_grad[1])
+        kept = None
+        for a, b in chunks:
+            w, dw = _class_weights(r, inv, k[a:b], l[a:b], lower[a:b], with_grad=keep and ctx.needs_input_grad[1])
+            if keep:
+                kept = (w, dw)
+            src = torch.empty((b - a, B, H, W, C1), dtype=linear.dtype, device=linear.device)
             torch.mul(linear, w.unsqueeze(-1), out=src[..., :C])
             src[..., C] = w
-            for dy, dx in offsets:
-                ty, tx, sy, sx = _slices(dy, dx, H, W)
-                acc[:, ty, tx].add_(src[:, sy, sx])
+            src_views = src.unbind(0)
+            dst, srcs = [], []
+            for c in range(a, b):
+                for vi in view_index[c]:
+                    dst.append(targets[vi])
+                    srcs.append(src_views[c - a])
+            _add_pairs(dst, srcs)
+            del src, src_views, dst, srcs
         ctx.save_for_backward(linear, r)
-        ctx.plan = plan
-        return acc
+        ctx.kept = kept
+        ctx.plan = (plan, reach_y, reach_x)
+        return acc_p[:, reach_y : reach_y + H, reach_x : reach_x + W].contiguous()
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_acc: Tensor):
         linear, r = ctx.saved_tensors
-        plan = ctx.plan
+        plan, reach_y, reach_x = ctx.plan
+        kept, ctx.kept = ctx.kept, None
         B, H, W, C = linear.shape
+        C1 = C + 1
         need_lin, need_r = ctx.needs_input_grad[0], ctx.needs_input_grad[1]
-        grad_acc = grad_acc.contiguous()
-        inv = 1.0 / (r * r + RADIUS_SQ_OFFSET)
+        k, l, lower, view_index = _plan_tensors(plan, reach_x, linear)
+        inv = 1.0 / (r * r + RADIUS_SQ_OFFSET) if kept is None else None
+        g_p = torch.zeros((B, H + 2 * reach_y, W + 2 * reach_x, C1), dtype=linear.dtype, device=linear.device)
+        g_p[:, reach_y : reach_y + H, reach_x : reach_x + W] = grad_acc
+        g_views = _offset_views(g_p, H, W)
         grad_lin = torch.zeros_like(linear) if need_lin else None
         grad_r = torch.zeros_like(r) if need_r else None
-        gsum = torch.empty((B, H, W, C + 1), dtype=linear.dtype, device=linear.device)
-        for k, l, ring, offsets in plan:
-            # gsum[q] = sum over offsets o of the class of grad_acc[q + o] (the source's targets)
-            gsum.zero_()
-            for dy, dx in offsets:
-                ty, tx, sy, sx = _slices(dy, dx, H, W)
-                gsum[:, sy, sx].add_(grad_acc[:, ty, tx])
-            w, dw = _class_weight(r, inv, k, l, ring, with_grad=need_r)
-            g_num = gsum[..., :C]
+        lin1 = torch.cat([linear, torch.ones_like(r).unsqueeze(-1)], dim=-1) if need_r else None
+        for a, b in _chunks(len(plan), B * H * W * C1):
+            # gsum[c, q] = sum over the class's offsets o of grad_acc[q + o] (the targets of source q)
+            gsum = torch.zeros((b - a, B, H, W, C1), dtype=linear.dtype, device=linear.device)
+            gsum_views = gsum.unbind(0)
+            dst, srcs = [], []
+            for c in range(a, b):
+                for vi in view_index[c]:
+                    dst.append(gsum_views[c - a])
+                    srcs.append(g_views[vi])
+            _add_pairs(dst, srcs)
+            del dst, srcs, gsum_views
+            if kept is not None:
+                w, dw = kept
+            else:
+                w, dw = _class_weights(r, inv, k[a:b], l[a:b], lower[a:b], with_grad=need_r)
             if need_lin:
-                grad_lin.addcmul_(g_num, w.unsqueeze(-1))
+                grad_lin.add_((gsum[..., :C] * w.unsqueeze(-1)).sum(0))
             if need_r:
-                s = (g_num * linear).sum(-1)
-                s.add_(gsum[..., C])
-                grad_r.addcmul_(s, dw)
-        return grad_lin, grad_r, None
+                # sum_c dw_c (G_c . [C, 1]) computed as [C, 1] . (sum_c dw_c G_c)
+                t = (gsum.mul_(dw.unsqueeze(-1))).sum(0)
+                grad_r.add_((t * lin1).sum(-1))
+        return grad_lin, grad_r, None, None, None
 
 
 def _to_linear(radiance: Tensor, gamma: float) -> Tensor:
@@ -288,7 +378,8 @@ def _from_linear(num: Tensor, den: Tensor, gamma: float) -> Tensor:
 def _plan_for(defocus: Tensor, blades, rotation):
     _, H, W = defocus.shape
     reach = scatter_reach(defocus)
-    return _offset_plan(min(reach, H - 1), min(reach, W - 1), None if blades is None else int(blades), float(rotation))
+    ry, rx = min(reach, H - 1), min(reach, W - 1)
+    return _offset_plan(ry, rx, None if blades is None else int(blades), float(rotation)), ry, rx
 
 
 def scatter_defocus(
@@ -317,9 +408,9 @@ def scatter_defocus(
     """
     _check_inputs(radiance, defocus, gamma, blades, rotation)
     gamma = float(gamma)
-    plan = _plan_for(defocus, blades, rotation)
+    plan, reach_y, reach_x = _plan_for(defocus, blades, rotation)
     linear = _to_linear(radiance, gamma)
-    acc = _ScatterAccumulate.apply(linear, defocus.abs(), plan)
+    acc = _ScatterAccumulate.apply(linear, defocus.abs(), plan, reach_y, reach_x)
     C = radiance.shape[-1]
     return _from_linear(acc[..., :C], acc[..., C:], gamma)
 

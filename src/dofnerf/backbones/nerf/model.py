@@ -13,10 +13,12 @@ Architecture (Mildenhall et al. 2020, as used by DoF-NeRF):
 
 Speed-ups that leave the function unchanged:
 
-- the density head and the feature layer are one fused linear layer (width -> 1 + width);
 - the view-direction encoding, and its product with the direction half of the colour layer's
   weight, are computed once per ray, not once per sample (the colour layer's input is
-  ``[feature, dir_enc]``, so its pre-activation is ``W_f feature + (W_d dir_enc + b)``).
+  ``[feature, dir_enc]``, so its pre-activation is ``W_f feature + (W_d dir_enc + b)``);
+- 2-D contiguous activations and in-place ReLUs (no reshape copies, fewer large allocations).
+  (Fusing the density head into the feature layer was measured slower: slicing its output made
+  non-contiguous copies forward and zero-filled gradients backward.)
 """
 
 from __future__ import annotations
@@ -62,8 +64,8 @@ class NeRFField(nn.Module):
             in_dim = width + xyz_dim if i == skip else width
         self.layers = nn.ModuleList(layers)
         if use_viewdirs:
-            # Fused density head (row 0) and feature layer (rows 1..width).
-            self.density_feature = nn.Linear(in_dim, 1 + width)
+            self.density = nn.Linear(in_dim, 1)
+            self.feature = nn.Linear(in_dim, width)
             self.color_feature = nn.Linear(width, width // 2, bias=False)  # W_f
             self.color_dir = nn.Linear(dir_dim, width // 2)  # W_d and the colour layer's bias
             self.rgb = nn.Linear(width // 2, 3)
@@ -75,18 +77,19 @@ class NeRFField(nn.Module):
         return self.color_dir(dir_enc) if self.use_viewdirs else None
 
     def forward(self, xyz_enc: Tensor, dir_term: Tensor | None) -> tuple[Tensor, Tensor]:
-        h = xyz_enc
+        r, s, _ = xyz_enc.shape
+        x = xyz_enc.reshape(r * s, -1)  # 2-D throughout: contiguous matmuls, no reshape copies
+        h = x
         for i, layer in enumerate(self.layers):
-            h = torch.relu(layer(h))
+            h = layer(h).relu_()  # in place: the linear's backward does not need its output
             if i == self.skip:
-                h = torch.cat([xyz_enc, h], dim=-1)
+                h = torch.cat([x, h], dim=-1)
         if not self.use_viewdirs:
-            out = self.output(h)
+            out = self.output(h).reshape(r, s, 4)
             return out[..., 0], torch.sigmoid(out[..., 1:])
-        out = self.density_feature(h)
-        raw_density, feature = out[..., 0], out[..., 1:]
-        v = torch.relu(self.color_feature(feature) + dir_term[:, None, :])
-        return raw_density, torch.sigmoid(self.rgb(v))
+        raw_density = self.density(h).reshape(r, s)
+        v = self.color_feature(self.feature(h)).reshape(r, s, -1) + dir_term[:, None, :]
+        return raw_density, torch.sigmoid(self.rgb(v.relu_()))
 
 
 @dataclass

@@ -11,3 +11,4 @@ factor: 1
 holdout: 8
 train_mix: alternate # alternate (f4_bak odd / f4_obj even) | f4_obj | f4_bak | f11
 ndc: true
+sparse_points: none  # DS-NeRF sparse depth: none | colmap (sparse_points.npz from dofnerf-colmap) | groundtruth (from depth/)

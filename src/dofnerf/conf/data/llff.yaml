@@ -7,3 +7,4 @@ factor: 8            # 4032x3024 / 8 = 504x378, the paper's resolution
 holdout: 8
 train_mix: f11
 ndc: true
+sparse_points: none  # DS-NeRF sparse depth: none | colmap (sparse_points.npz from dofnerf-colmap) | groundtruth (from depth/)

@@ -7,3 +7,4 @@ factor: 8            # 3976x2652 / 8 = 497x331, the paper's training resolution
 holdout: 8
 train_mix: alternate
 ndc: true
+sparse_points: none  # DS-NeRF sparse depth: none | colmap (sparse_points.npz from dofnerf-colmap) | groundtruth (from depth/)

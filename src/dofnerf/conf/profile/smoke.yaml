@@ -17,3 +17,5 @@ data:
   height: 24
   num_views: 8
   holdout: 4
+trainer:
+  log_every_n_steps: 1

@@ -154,9 +154,22 @@ class CompiledScene:
             width = int(math.ceil(TEXELS_PER_PIXEL * extent_px / max(crop_w, 1e-3)))
             self.textures.append(torch.from_numpy(np.array(load_texture(prim.texture, max_width=max(width, 4)))))
 
-    def trace(self, origins: Tensor, directions: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    def trace(self, origins: Tensor, directions: Tensor, active: Sequence[int] | None = None) -> tuple[Tensor, Tensor, Tensor]:
         """Nearest hits: see :func:`trace`."""
-        return trace(self, origins, directions)
+        return trace(self, origins, directions, active)
+
+    def world_bounds(self) -> np.ndarray:
+        """(n_prims, 2, 3) axis-aligned world bounding boxes (min corner, max corner)."""
+        boxes = []
+        for prim in self.primitives:
+            if isinstance(prim, Sphere):
+                c = _v(prim.centre)
+                boxes.append(np.stack([c - prim.radius, c + prim.radius]))
+            else:
+                corners = np.stack([_v(prim.origin) + a * _v(prim.edge_u) + b * _v(prim.edge_v)
+                                    for a in (0, 1) for b in (0, 1)])
+                boxes.append(np.stack([corners.min(0), corners.max(0)]))
+        return np.stack(boxes)
 
 
 def _projected_extent_px(prim: Primitive, focal_px: float, camera_z: float) -> float:
@@ -277,12 +290,15 @@ def shade(scene: CompiledScene, index: int, points: Tensor, u: Tensor, v: Tensor
     return rgb
 
 
-def trace(scene: CompiledScene, origins: Tensor, directions: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+def trace(scene: CompiledScene, origins: Tensor, directions: Tensor,
+          active: Sequence[int] | None = None) -> tuple[Tensor, Tensor, Tensor]:
     """Nearest hit of every ray and its radiance.
 
     Args:
         scene: compiled primitives.
         origins, directions: (R, 3) rays (float32 or float64; directions need not be unit).
+        active: indices of the primitives to test (the caller guarantees the others cannot be hit);
+            default all.
     Returns:
         t (R,) ray parameter of the nearest hit (inf: no hit), index (R,) int64 primitive (-1: none),
         radiance (R, 3) float32 linear (the background where nothing is hit).
@@ -292,7 +308,9 @@ def trace(scene: CompiledScene, origins: Tensor, directions: Tensor) -> tuple[Te
     best_i = torch.full((n,), -1, dtype=torch.long)
     best_u = torch.zeros((n,), dtype=origins.dtype)
     best_v = torch.zeros((n,), dtype=origins.dtype)
-    for k, prim in enumerate(scene.primitives):
+    indices = range(len(scene.primitives)) if active is None else list(active)
+    for k in indices:
+        prim = scene.primitives[k]
         if isinstance(prim, Quad):
             t, _, u, v = intersect_quad(prim, origins, directions)
         else:
@@ -305,7 +323,7 @@ def trace(scene: CompiledScene, origins: Tensor, directions: Tensor) -> tuple[Te
             best_u = torch.where(closer, u, best_u)
             best_v = torch.where(closer, v, best_v)
     radiance = scene.background.expand(n, 3).clone()
-    for k in range(len(scene.primitives)):
+    for k in indices:
         sel = (best_i == k).nonzero().squeeze(1)
         if sel.numel() == 0:
             continue

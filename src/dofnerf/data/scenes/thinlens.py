@@ -32,6 +32,9 @@ from dofnerf.data.scenes.geometry import CompiledScene
 
 RAYS_PER_CHUNK = 1 << 16
 """Rays traced per vectorised batch (bounds peak memory at a few tens of MB)."""
+CULL_MARGIN_PX = 2.0
+"""Extra pixels around each primitive's conservative screen box (covers the pixel footprint of the
+jittered samples and rounding): a primitive is only tested for chunks of rows its box overlaps."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +119,34 @@ def _camera_rays(camera: Camera, pixel_xy: Tensor, lens_xy: Tensor | None, lens:
     return origins.float(), directions.float()
 
 
+def screen_row_bounds(scene: CompiledScene, camera: Camera, lens: ThinLens | None) -> np.ndarray:
+    """Conservative image-row interval (n_prims, 2) each primitive can contribute to.
+
+    The pinhole projections of the 8 corners of the primitive's world box bound its image; a thin lens
+    spreads a point at depth z over a disc of radius K |1/z - 1/F| around its projection, largest at
+    an end of the box's depth range. Primitives behind the camera plane get the whole image.
+    """
+    c2w = camera.c2w_array()
+    rot, centre = c2w[:, :3], c2w[:, 3]
+    boxes = scene.world_bounds()
+    out = np.empty((boxes.shape[0], 2))
+    k = 0.0 if lens is None else lens.coc_slope_px(camera.focal_px)
+    for i, (lo, hi) in enumerate(boxes):
+        corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+        cam = (corners - centre) @ rot  # camera-frame coordinates
+        depth = -cam[:, 2]
+        if depth.min() <= 1e-6:
+            out[i] = (-math.inf, math.inf)
+            continue
+        rows = camera.height / 2.0 - camera.focal_px * cam[:, 1] / depth
+        spread = 0.0
+        if k > 0:
+            spread = k * max(abs(1.0 / depth.min() - 1.0 / lens.focus_distance),
+                             abs(1.0 / depth.max() - 1.0 / lens.focus_distance))
+        out[i] = (rows.min() - spread - CULL_MARGIN_PX, rows.max() + spread + CULL_MARGIN_PX)
+    return out
+
+
 def render(
     scene: CompiledScene,
     camera: Camera,
@@ -123,7 +154,7 @@ def render(
     samples: int,
     seed: int,
     pixel_ids: Tensor | None = None,
-    return_variance: bool = False,
+    return_max_coc: bool = False,
 ) -> Tensor | tuple[Tensor, Tensor]:
     """Monte-Carlo render in linear radiance.
 
@@ -132,7 +163,8 @@ def render(
         samples: rays per pixel (stratified pixel and lens positions).
         seed: random seed (the same seed gives the same image).
         pixel_ids: optional (P,) flat pixel indices (row * W + col) to render; default all.
-        return_variance: also return the per-pixel sample variance of the radiance (same shape).
+        return_max_coc: also return, per pixel, the largest CoC radius (pixels) among the points its
+            rays hit, ``K |1/z - 1/F|`` (0 for a pinhole): (H, W) or (P,).
     Returns:
         (H, W, 3) float32 linear radiance, or (P, 3) when ``pixel_ids`` is given.
     """
@@ -141,11 +173,16 @@ def render(
     h, w = camera.height, camera.width
     ids = torch.arange(h * w) if pixel_ids is None else pixel_ids.long()
     out = torch.empty((ids.numel(), 3), dtype=torch.float32)
-    var = torch.empty((ids.numel(), 3), dtype=torch.float32) if return_variance else None
+    max_coc = torch.zeros((ids.numel(),), dtype=torch.float32) if return_max_coc else None
+    thin = lens is not None and lens.aperture_diameter > 0
+    back = torch.from_numpy(camera.c2w_array()[:, 2]).float()
     per_chunk = max(1, RAYS_PER_CHUNK // samples)
+    row_bounds = screen_row_bounds(scene, camera, lens)
     for chunk, start in enumerate(range(0, ids.numel(), per_chunk)):
         sel = ids[start : start + per_chunk]
         p = sel.numel()
+        row_lo, row_hi = int(sel.min()) // w, int(sel.max()) // w + 1
+        active = [i for i, (lo, hi) in enumerate(row_bounds) if hi >= row_lo and lo <= row_hi]
         gen = torch.Generator().manual_seed(int(seed) * 1_000_003 + chunk)
         sub = stratified_unit_square(p, samples, gen)  # (p, S, 2) pixel positions
         lens_sq = stratified_unit_square(p, samples, gen)
@@ -155,30 +192,25 @@ def render(
         pixel_xy = (base[:, None, :] + sub).reshape(-1, 2)
         lens_xy = concentric_disk(lens_sq).reshape(-1, 2)
         origins, directions = _camera_rays(camera, pixel_xy, lens_xy, lens)
-        _, _, radiance = scene.trace(origins, directions)
-        rad = radiance.double().reshape(p, samples, 3)
-        mean = rad.sum(1) / samples
-        out[start : start + p] = mean.float()
-        if var is not None:
-            var[start : start + p] = (((rad - mean[:, None]) ** 2).sum(1) / max(samples - 1, 1)).float()
+        t, _, radiance = scene.trace(origins, directions, active)
+        out[start : start + p] = (radiance.double().reshape(p, samples, 3).sum(1) / samples).float()
+        if max_coc is not None and thin:
+            # origins lie on the lens plane, so the depth along the optical axis is t * (-(d . back))
+            inv_depth = 1.0 / (t * (-(directions @ back)))  # t = inf (no hit) -> 0
+            coc = lens.coc_slope_px(camera.focal_px) * (inv_depth - 1.0 / lens.focus_distance).abs()
+            max_coc[start : start + p] = coc.reshape(p, samples).amax(1)
     if pixel_ids is None:
         out = out.reshape(h, w, 3)
-        var = None if var is None else var.reshape(h, w, 3)
-    return (out, var) if return_variance else out
+        max_coc = None if max_coc is None else max_coc.reshape(h, w)
+    return (out, max_coc) if return_max_coc else out
 
 
 PILOT_SAMPLES = 64
 """Rays per pixel of the first pass of :func:`render_adaptive` (an 8 x 8 stratified grid)."""
-PILOT_NOISE_TOLERANCE = 0.5 / 255.0
-"""Pixels whose estimated sRGB error after the pilot pass exceeds this are re-rendered with the full
-sample count. The estimate (i.i.d. standard error, sample std / sqrt(n)) over-states the error of
-stratified sampling, so pixels that pass are below this figure."""
-
-
-def srgb_slope(linear: Tensor) -> Tensor:
-    """d sRGB / d linear at ``linear`` (clipped: 0 above 1 is not used, the slope at 1 is kept)."""
-    x = linear.clamp(0.0031308, 1.0)
-    return torch.where(linear <= 0.0031308, torch.full_like(x, 12.92), (1.055 / 2.4) * x ** (1.0 / 2.4 - 1.0))
+IN_FOCUS_COC_PX = 0.5
+"""A pixel all of whose pilot rays hit points with a CoC radius below this (pixels) is *in focus*: the
+lens moves its rays by less than the pixel footprint, so its pilot samples are as good as an
+anti-aliased pinhole render and it is not re-rendered. Every other pixel gets the full sample count."""
 
 
 def render_adaptive(
@@ -188,9 +220,10 @@ def render_adaptive(
     samples: int,
     seed: int,
     pilot_samples: int = PILOT_SAMPLES,
-    noise_tolerance: float = PILOT_NOISE_TOLERANCE,
+    in_focus_coc_px: float = IN_FOCUS_COC_PX,
 ) -> tuple[Tensor, float]:
-    """Two-pass render: ``pilot_samples`` rays everywhere, then ``samples`` fresh rays where it is noisy.
+    """Two-pass render: ``pilot_samples`` rays everywhere, then ``samples`` fresh rays for every pixel
+    that is not in focus (see :data:`IN_FOCUS_COC_PX`).
 
     Re-rendered pixels use only their second-pass samples (an independent stratified set), so every
     pixel is an unbiased estimate. With ``samples <= pilot_samples`` this is :func:`render`.
@@ -200,9 +233,8 @@ def render_adaptive(
     """
     if samples <= pilot_samples:
         return render(scene, camera, lens, samples, seed), 0.0
-    mean, var = render(scene, camera, lens, pilot_samples, seed, return_variance=True)
-    std_error_srgb = srgb_slope(mean) * torch.sqrt(var / pilot_samples)
-    noisy = (std_error_srgb.amax(-1) > noise_tolerance).reshape(-1).nonzero().squeeze(1)
+    mean, max_coc = render(scene, camera, lens, pilot_samples, seed, return_max_coc=True)
+    noisy = (max_coc > in_focus_coc_px).reshape(-1).nonzero().squeeze(1)
     flat = mean.reshape(-1, 3).clone()
     if noisy.numel():
         flat[noisy] = render(scene, camera, lens, samples, seed + 7_919, pixel_ids=noisy)

@@ -1,0 +1,1 @@
+"""dofnerf-example: the minimal backbone plugin of docs/plugins.md (``backbone=example``)."""

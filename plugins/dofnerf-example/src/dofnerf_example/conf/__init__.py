@@ -1,0 +1,1 @@
+"""Config package of the example plugin (Hydra finds backbone/example.yaml here)."""

@@ -1,0 +1,7 @@
+# @package _global_
+# Built-in benchmark stand-in for Table 4: the shallow-DoF protocol (bench/dof.yaml) on the DS-NeRF
+# backbone (plugin dofnerf-dsnerf; built-in scenes ship sparse points for its depth loss).
+defaults:
+  - bench/dof
+  - override /backbone: dsnerf
+  - _self_

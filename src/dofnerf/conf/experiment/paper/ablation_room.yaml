@@ -1,0 +1,9 @@
+# @package _global_
+# Table 6, scene "room" of the synthetic dataset (protocol: synth_dof.yaml). The ablation row (NeRF,
+# aperture only, focus only, both) is the `cell` option group: +cell=nerf|aperture_only|focus_only|both.
+defaults:
+  - paper/synth_dof
+  - _self_
+
+data:
+  scene: room

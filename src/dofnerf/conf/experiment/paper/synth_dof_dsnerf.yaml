@@ -1,0 +1,8 @@
+# @package _global_
+# Table 4: the synthetic shallow-DoF protocol (see synth_dof.yaml) on the DS-NeRF backbone (depth
+# supervision from COLMAP sparse points; the dofnerf-dsnerf plugin in plugins/dofnerf-dsnerf must be
+# installed). Each scene folder also needs sparse_points.npz (dofnerf-colmap writes it).
+defaults:
+  - paper/synth_dof
+  - override /backbone: dsnerf
+  - _self_

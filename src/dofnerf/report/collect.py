@@ -1,0 +1,401 @@
+"""Collect a sweep's results: every cell's metrics.json, the cells the sweep config expects, and what
+is missing (with the exact command that reruns each missing cell).
+
+A sweep directory is what ``dofnerf-train +sweep=<suite>/tab<N>`` writes::
+
+    <output_root>/sweeps/<suite>/tab<N>/multirun.yaml            Hydra's record of the sweep
+    <output_root>/sweeps/<suite>/tab<N>/<run_name>/metrics.json  one per finished cell
+
+``multirun.yaml`` names the sweep config (``hydra.runtime.choices.sweep``), the command-line overrides
+it was launched with and the working directory, so the expected cells are recomputed exactly as
+Hydra's basic sweeper expands them (:func:`expand_sweep`) and a missing cell's rerun command is the
+launch command narrowed to that cell: rerunning it writes into the same deterministic cell folder,
+and finished cells are skipped by ``dofnerf-train``.
+
+A cell is identified by :class:`CellKey` (scene, row, backbone), computed the same way from a
+metrics.json identity (:func:`key_from_identity`) and from a composed cell config
+(:func:`key_from_config`), so results are matched to cells even if the folder was moved.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import shlex
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, Mapping, Optional, Sequence
+
+from omegaconf import DictConfig, OmegaConf
+
+from dofnerf.errors import DofnerfError
+
+METRICS_FILE = "metrics.json"
+MULTIRUN_FILE = "multirun.yaml"
+TABLES = (2, 3, 4, 5, 6)
+SUITES = ("paper", "bench")
+TABLE_DIR_PATTERN = re.compile(r"^tab(\d+)$")
+TRAIN_COMMAND = "dofnerf-train"
+
+ROW_BASELINE = "baseline"
+ROW_DOF = "both"
+ROWS_BY_FLAGS = {(True, True): "both", (True, False): "aperture_only", (False, True): "focus_only", (False, False): "neither"}
+"""Model row of a DoF run from its (learn_aperture, learn_focus) flags; Tables 2-5 use ``both``."""
+
+
+@dataclass(frozen=True, order=True)
+class CellKey:
+    """What a table cell is: the scene, the model row (baseline | both | aperture_only | focus_only)
+    and the backbone."""
+
+    scene: str
+    row: str
+    backbone: str
+
+
+@dataclass
+class Run:
+    """One run folder found under a table directory."""
+
+    path: Path                       # the metrics.json (or the run folder when it is missing)
+    metrics: Optional[dict]          # parsed metrics.json; None when unreadable
+    key: Optional[CellKey]
+    status: str                      # finished | failed | unreadable
+    note: str = ""
+
+
+@dataclass
+class ExpectedCell:
+    """One cell of a sweep: its job overrides (as Hydra launches it), folder and key."""
+
+    overrides: list[str]
+    key: Optional[CellKey]
+    run_dir: Optional[Path]
+    command: str
+
+
+@dataclass
+class TableRuns:
+    """Everything known about one table of one suite."""
+
+    table: int
+    suite: Optional[str]
+    sweep_name: Optional[str]
+    table_dir: Path
+    report_info: dict = field(default_factory=dict)        # the sweep config's `report` node
+    expected: list[ExpectedCell] = field(default_factory=list)
+    runs: dict[CellKey, Run] = field(default_factory=dict)   # finished runs by key
+    problems: list[tuple[Optional[CellKey], str, str]] = field(default_factory=list)  # (key, status, command)
+    extra: list[Run] = field(default_factory=list)           # finished runs the sweep did not expect
+    notes: list[str] = field(default_factory=list)
+    launch_command: Optional[str] = None
+
+
+# --------------------------------------------------------------------------------------------------
+# keys
+
+
+def row_from_flags(method: str, learn_aperture: Any, learn_focus: Any) -> str:
+    """Model row from the method name and (for DoF) the learn flags."""
+    if method != "dof":
+        return ROW_BASELINE
+    return ROWS_BY_FLAGS[(bool(learn_aperture), bool(learn_focus))]
+
+
+def key_from_identity(identity: Mapping[str, Any]) -> CellKey:
+    """CellKey of a metrics.json ``identity`` block."""
+    try:
+        return CellKey(
+            scene=str(identity["scene"]),
+            row=row_from_flags(str(identity["method"]), identity.get("learn_aperture"), identity.get("learn_focus")),
+            backbone=str(identity["backbone"]),
+        )
+    except KeyError as exc:
+        raise DofnerfError(f"metrics.json identity has no '{exc.args[0]}'") from None
+
+
+def key_from_config(cfg: DictConfig) -> CellKey:
+    """CellKey of a composed training config (Hydra choices resolved)."""
+    from dofnerf.config import group_choice
+
+    method = str(cfg.method.name)
+    dof = bool(cfg.method.dof)
+    return CellKey(
+        scene=str(cfg.data.scene),
+        row=row_from_flags("dof" if dof else method, cfg.lens.learn_aperture if dof else None,
+                           cfg.lens.learn_focus if dof else None),
+        backbone=group_choice(cfg, "backbone"),
+    )
+
+
+# --------------------------------------------------------------------------------------------------
+# finding runs
+
+
+def find_metrics(root: str | Path) -> list[Path]:
+    """Every ``metrics.json`` under ``root`` (hidden folders skipped), sorted."""
+    root = Path(root)
+    found = []
+    for path in root.rglob(METRICS_FILE):
+        if any(part.startswith(".") for part in path.relative_to(root).parts[:-1]):
+            continue
+        found.append(path)
+    return sorted(found)
+
+
+def load_run(path: Path) -> Run:
+    """Read one metrics.json; an unreadable or unfinished file becomes a Run with that status."""
+    try:
+        metrics = json.loads(path.read_text(encoding="utf-8"))
+        key = key_from_identity(metrics["identity"])
+    except (OSError, ValueError, KeyError, TypeError, DofnerfError) as exc:
+        return Run(path=path, metrics=None, key=None, status="unreadable", note=f"{type(exc).__name__}: {exc}")
+    status = str(metrics.get("status", "finished"))
+    return Run(path=path, metrics=metrics, key=key, status="finished" if status == "finished" else "failed",
+               note="" if status == "finished" else f"status={status}")
+
+
+def started_run_dirs(table_dir: Path) -> list[Path]:
+    """Run folders Hydra created (they hold ``.hydra/``) under ``table_dir``."""
+    return sorted(p.parent for p in table_dir.rglob(".hydra") if p.is_dir() and p.parent != table_dir)
+
+
+# --------------------------------------------------------------------------------------------------
+# sweep expansion
+
+
+def expand_sweep(params: Mapping[str, Any], task_overrides: Sequence[str]) -> list[list[str]]:
+    """Job override lists, exactly as Hydra's BasicSweeper builds them.
+
+    ``params`` is the sweep config's ``hydra.sweeper.params``; ``task_overrides`` the command-line
+    overrides (a later key replaces an earlier one, so the command line narrows a sweep).
+    """
+    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    strings = [f"{k}={v}" for k, v in params.items()] + list(task_overrides)
+    parsed = OverridesParser.create().parse_overrides(strings)
+    batches = BasicSweeper.split_arguments(parsed, max_batch_size=None)
+    return [list(job) for batch in batches for job in batch]
+
+
+def sweep_config(sweep_name: str, overrides: Sequence[str] = ()) -> DictConfig:
+    """The composed config of ``+sweep=<sweep_name>`` with extra overrides (hydra node included)."""
+    from dofnerf.config import compose
+
+    extra = [o for o in overrides if not _override_key(o) in ("+sweep", "sweep")]
+    return compose([f"+sweep={sweep_name}", *extra])
+
+
+def _override_key(override: str) -> str:
+    return override.split("=", 1)[0].strip()
+
+
+def command_for(overrides: Sequence[str], cwd: Optional[str] = None) -> str:
+    """The shell command that runs ``dofnerf-train`` with ``overrides`` (from ``cwd`` if given)."""
+    body = " ".join([TRAIN_COMMAND, *(shlex.quote(o) for o in overrides)])
+    return f"cd {shlex.quote(str(cwd))} && {body}" if cwd else body
+
+
+@dataclass
+class SweepRecord:
+    """What ``multirun.yaml`` says about a launched sweep."""
+
+    sweep_name: Optional[str]
+    task_overrides: list[str]
+    hydra_overrides: list[str]
+    cwd: Optional[str]
+    report_info: dict
+
+
+def read_multirun(path: Path) -> SweepRecord:
+    """Parse a sweep folder's ``multirun.yaml`` (without resolving interpolations)."""
+    try:
+        cfg = OmegaConf.load(path)
+    except Exception as exc:  # noqa: BLE001 - a corrupt file is a user-data problem
+        raise DofnerfError(f"{path}: cannot read ({type(exc).__name__}: {exc})") from None
+    hydra = cfg.get("hydra") or {}
+    choices = OmegaConf.select(cfg, "hydra.runtime.choices", default={}) or {}
+    task = list(OmegaConf.select(cfg, "hydra.overrides.task", default=[]) or [])
+    hydra_ovr = [o for o in (OmegaConf.select(cfg, "hydra.overrides.hydra", default=[]) or [])
+                 if not str(o).startswith("hydra.mode=")]
+    report = OmegaConf.to_container(cfg.report, resolve=False) if "report" in cfg else {}
+    sweep = choices.get("sweep") if hasattr(choices, "get") else None
+    if sweep is None:
+        sweep = next((_value(o) for o in task if _override_key(o) in ("+sweep", "sweep")), None)
+    del hydra
+    return SweepRecord(
+        sweep_name=str(sweep) if sweep else None,
+        task_overrides=[str(o) for o in task],
+        hydra_overrides=[str(o) for o in hydra_ovr],
+        cwd=OmegaConf.select(cfg, "hydra.runtime.cwd", default=None),
+        report_info=dict(report or {}),
+    )
+
+
+def _value(override: str) -> str:
+    return override.split("=", 1)[1] if "=" in override else ""
+
+
+def expected_cells(record: SweepRecord, table_dir: Path) -> list[ExpectedCell]:
+    """Compose every cell of the recorded sweep: its overrides, key, folder and rerun command.
+
+    Raises DofnerfError naming the sweep when the configs cannot be composed (e.g. a backbone plugin
+    that is not installed)."""
+    if record.sweep_name is None:
+        raise DofnerfError(f"{table_dir}: cannot tell which sweep config made this folder")
+    task = list(record.task_overrides)
+    if not any(_override_key(o) in ("+sweep", "sweep") for o in task):
+        task.insert(0, f"+sweep={record.sweep_name}")
+    try:
+        base = sweep_config(record.sweep_name, record.hydra_overrides + task)
+        params = OmegaConf.to_container(base.hydra.sweeper.params, resolve=False) or {}
+        jobs = expand_sweep(params, task)
+        cells = []
+        for job in jobs:
+            cfg = sweep_config(record.sweep_name, record.hydra_overrides + job)
+            subdir = str(cfg.hydra.sweep.subdir)
+            cells.append(ExpectedCell(
+                overrides=job,
+                key=key_from_config(cfg),
+                run_dir=table_dir / subdir,
+                command=command_for(record.hydra_overrides + job, record.cwd),
+            ))
+    except DofnerfError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - Hydra composition errors carry the useful message
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise DofnerfError(f"cannot compose the cells of sweep {record.sweep_name}: {first}") from None
+    return cells
+
+
+# --------------------------------------------------------------------------------------------------
+# tables of a sweep folder
+
+
+def discover_tables(sweep_dir: str | Path) -> dict[int, Path]:
+    """Table number -> folder. ``sweep_dir`` is one table's folder (it holds multirun.yaml and its
+    name is tab<N> or its sweep config says ``report.table``) or a suite folder holding tab<N>/."""
+    sweep_dir = Path(sweep_dir)
+    if not sweep_dir.is_dir():
+        raise DofnerfError(f"sweep_dir={sweep_dir}: folder not found")
+    own = _table_number(sweep_dir)
+    if own is not None:
+        return {own: sweep_dir}
+    found = {}
+    for child in sorted(sweep_dir.iterdir()):
+        if child.is_dir():
+            match = TABLE_DIR_PATTERN.match(child.name)
+            if match:
+                found[int(match.group(1))] = child
+    return found
+
+
+def _table_number(folder: Path) -> Optional[int]:
+    multirun = folder / MULTIRUN_FILE
+    if multirun.is_file():
+        table = read_multirun(multirun).report_info.get("table")
+        if table is not None:
+            return int(table)
+    match = TABLE_DIR_PATTERN.match(folder.name)
+    return int(match.group(1)) if match and (multirun.is_file() or find_metrics(folder)) else None
+
+
+def infer_suite(sweep_dir: Path, records: Iterable[SweepRecord]) -> Optional[str]:
+    """The suite (paper | bench) from the launched sweeps, else from the folder names."""
+    for record in records:
+        suite = record.report_info.get("suite") or (record.sweep_name or "").split("/")[0]
+        if suite in SUITES:
+            return str(suite)
+    for part in (sweep_dir.name, sweep_dir.parent.name):
+        if part in SUITES:
+            return part
+    return None
+
+
+def collect_table(table: int, table_dir: Path, suite: Optional[str], sibling: Optional[SweepRecord] = None) -> TableRuns:
+    """Find the runs of one table, compose its expected cells and list what is missing or failed.
+
+    ``sibling``: the record of another table of the same suite, whose command-line overrides (e.g.
+    ``profile=smoke output_root=...``) are reused for a table that was never launched."""
+    multirun = table_dir / MULTIRUN_FILE
+    if multirun.is_file():
+        record = read_multirun(multirun)
+    else:
+        sweep_name = f"{suite}/tab{table}" if suite else None
+        task = [o for o in (sibling.task_overrides if sibling else []) if _override_key(o) not in ("+sweep", "sweep")]
+        record = SweepRecord(sweep_name=sweep_name, task_overrides=[f"+sweep={sweep_name}", *task] if sweep_name else [],
+                             hydra_overrides=list(sibling.hydra_overrides) if sibling else [],
+                             cwd=sibling.cwd if sibling else None, report_info={})
+    result = TableRuns(table=table, suite=suite, sweep_name=record.sweep_name, table_dir=table_dir,
+                       report_info=dict(record.report_info))
+    if record.sweep_name:
+        result.launch_command = command_for(record.hydra_overrides + record.task_overrides, record.cwd)
+        if not result.report_info:
+            try:
+                result.report_info = dict(OmegaConf.to_container(sweep_config(record.sweep_name).report, resolve=True))
+            except Exception:  # noqa: BLE001 - the table is still reported without it
+                pass
+    if not multirun.is_file():
+        result.notes.append(f"table {table} was not launched ({table_dir} has no {MULTIRUN_FILE})")
+
+    runs = [load_run(p) for p in find_metrics(table_dir)] if table_dir.is_dir() else []
+    finished: dict[CellKey, Run] = {}
+    for run in runs:
+        if run.status == "finished" and run.key is not None:
+            if run.key in finished:
+                result.notes.append(f"two finished runs for {run.key}: kept {finished[run.key].path}, ignored {run.path}")
+                continue
+            finished[run.key] = run
+    result.runs = finished
+
+    try:
+        result.expected = expected_cells(record, table_dir) if record.sweep_name else []
+    except DofnerfError as exc:
+        result.notes.append(f"{exc}; only the runs found are reported")
+    started = set(started_run_dirs(table_dir)) if table_dir.is_dir() else set()
+    bad_by_dir = {run.path.parent: run for run in runs if run.status != "finished"}
+    expected_keys = set()
+    for cell in result.expected:
+        expected_keys.add(cell.key)
+        if cell.key in finished:
+            continue
+        bad = bad_by_dir.get(cell.run_dir) if cell.run_dir else None
+        if bad is not None:
+            status = f"failed ({bad.status}: {bad.note})"
+        elif cell.run_dir is not None and cell.run_dir in started:
+            status = "failed or interrupted (run folder without metrics.json)"
+        else:
+            status = "not run"
+        result.problems.append((cell.key, status, cell.command))
+    if result.expected:
+        result.extra = [run for key, run in finished.items() if key not in expected_keys]
+    for run in runs:
+        if run.status != "finished" and not any(run.path.parent == c.run_dir for c in result.expected):
+            result.problems.append((run.key, f"{run.status}: {run.path} ({run.note})", result.launch_command or ""))
+    if not result.expected and not multirun.is_file():
+        result.problems.append((None, "not run (no cell could be listed: see the notes)", result.launch_command or ""))
+    if not result.expected and not finished and record.sweep_name is None:
+        result.notes.append(f"table {table}: no sweep record and no suite given; pass suite=paper|bench")
+    return result
+
+
+def collect(sweep_dir: str | Path, tables: Optional[Sequence[int]] = None, suite: Optional[str] = None) -> list[TableRuns]:
+    """Collect the requested tables (default: all five for a suite folder, else the one table)."""
+    sweep_dir = Path(sweep_dir)
+    found = discover_tables(sweep_dir)
+    single = len(found) == 1 and next(iter(found.values())) == sweep_dir
+    if tables is None:
+        tables = sorted(found) if single else list(TABLES)
+    for table in tables:
+        if table not in TABLES:
+            raise DofnerfError(f"tables={table}: expected table numbers among {', '.join(map(str, TABLES))}")
+    if single and any(t not in found for t in tables):
+        missing = [t for t in tables if t not in found]
+        raise DofnerfError(f"sweep_dir={sweep_dir} is the folder of table {next(iter(found))}, not of table {missing[0]}")
+    records = [read_multirun(d / MULTIRUN_FILE) for d in found.values() if (d / MULTIRUN_FILE).is_file()]
+    suite = suite or infer_suite(sweep_dir, records)
+    if suite is not None and suite not in SUITES:
+        raise DofnerfError(f"suite={suite}: expected one of {', '.join(SUITES)}")
+    sibling = records[0] if records else None
+    return [collect_table(t, found.get(t, sweep_dir / f"tab{t}"), suite, sibling) for t in tables]

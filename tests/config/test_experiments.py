@@ -1,0 +1,162 @@
+"""Every experiment and sweep config composes; each sweep expands to the stated cells."""
+
+from __future__ import annotations
+
+import importlib.util
+
+import pytest
+from omegaconf import OmegaConf
+
+from dofnerf.config import CONF_DIR, compose
+from dofnerf.plugins import discover_plugins
+from dofnerf.report.collect import expand_sweep, key_from_config
+
+PAPER_CELLS = {2: 14, 3: 16, 4: 16, 5: 16, 6: 8}
+BENCH_CELLS = {2: 4, 3: 4, 4: 4, 5: 4, 6: 8}
+PAPER_SCENES = {
+    2: {"amiya", "camera", "plant", "turtle", "kendo", "desk", "shelf"},
+    3: {"fortress", "leaves", "room", "trex", "fern", "flower", "horns", "orchids"},
+}
+PAPER_SCENES[4] = PAPER_SCENES[5] = PAPER_SCENES[3]
+PAPER_SCENES[6] = {"room", "camera"}
+NEEDS_DSNERF = {"paper/synth_dof_dsnerf", "bench/dof_dsnerf"}
+
+
+def _has_dsnerf() -> bool:
+    return "dsnerf" in {p.name for p in discover_plugins()}
+
+
+def _skip_without_dsnerf(name: str) -> None:
+    if ("dsnerf" in name or name.endswith("tab4")) and not _has_dsnerf():
+        pytest.skip("backbone plugin 'dsnerf' (plugins/dofnerf-dsnerf) is not installed yet")
+
+
+def _options(group: str) -> list[str]:
+    root = CONF_DIR / group
+    return sorted(str(p.relative_to(root).with_suffix("")) for p in root.rglob("*.yaml"))
+
+
+@pytest.fixture(autouse=True)
+def _no_data_env(monkeypatch):
+    for var in ("DOFNERF_DATA", "DOFNERF_REAL_DOF", "DOFNERF_SYNTH_DOF", "DOFNERF_LLFF"):
+        monkeypatch.delenv(var, raising=False)
+
+
+def test_experiment_and_sweep_files_exist():
+    assert set(_options("experiment")) >= {
+        "paper/real_dof", "paper/synth_dof", "paper/synth_dof_dsnerf", "paper/synth_aif", "paper/ablation_room",
+        "paper/ablation_camera", "bench/dof", "bench/dof_dsnerf", "bench/aif"}
+    assert set(_options("sweep")) == {f"{s}/tab{n}" for s in ("paper", "bench") for n in range(2, 7)}
+    assert set(_options("cell")) == {"nerf", "aperture_only", "focus_only", "both"}
+
+
+@pytest.mark.parametrize("name", _options("experiment"))
+def test_experiment_composes(name):
+    _skip_without_dsnerf(name)
+    cfg = compose([f"experiment={name}"])
+    assert cfg.hydra.runtime.choices.experiment == name
+    plain = OmegaConf.to_container(cfg, resolve=False)
+    plain.pop("hydra")
+    OmegaConf.to_container(OmegaConf.create(plain), resolve=True)  # every interpolation resolves
+    assert str(cfg.hydra.run.dir).startswith("runs/")  # the run folder resolves too
+    suite = name.split("/")[0]
+    if suite == "paper":
+        assert cfg.hydra.runtime.choices.profile == "paper"
+        assert cfg.data.kind == "folder" and cfg.data.factor == 8 and cfg.data.holdout == 8
+        assert cfg.data.root == "???"  # no env var set: the loader's "data.root is not set" error applies
+    else:
+        assert cfg.hydra.runtime.choices.profile == "cpu" and cfg.data.kind == "builtin"
+
+
+def test_paper_protocol_details(monkeypatch):
+    aif = compose(["experiment=paper/synth_aif"])
+    assert (aif.data.train_mix, aif.data.layout, aif.train.steps, aif.train.pretrain_steps) == ("f11", "llff", 800000, 400000)
+    real = compose(["experiment=paper/real_dof"])
+    assert (real.data.train_mix, real.data.layout, real.train.steps, real.train.pretrain_steps) == ("alternate", "triplet", 400000, 200000)
+    monkeypatch.setenv("DOFNERF_DATA", "/data/all")
+    assert compose(["experiment=paper/synth_dof"]).data.root == "/data/all"
+    monkeypatch.setenv("DOFNERF_SYNTH_DOF", "/data/synth")
+    assert compose(["experiment=paper/synth_dof"]).data.root == "/data/synth"
+    assert compose(["experiment=paper/synth_dof", "data.root=/x"]).data.root == "/x"
+
+
+def test_missing_data_root_is_a_clear_error():
+    from dofnerf.data.from_config import scene_folder
+    from dofnerf.errors import ConfigError
+
+    cfg = compose(["experiment=paper/real_dof"])
+    with pytest.raises(ConfigError, match="data.root is not set"):
+        scene_folder(cfg.data)
+
+
+def test_bench_profile_override_wins():
+    cfg = compose(["+sweep=bench/tab6", "profile=smoke", "+cell=focus_only", "data.scene=deep"])
+    assert cfg.hydra.runtime.choices.profile == "smoke" and cfg.train.steps == 12 and cfg.data.holdout == 4
+    assert (cfg.method.name, cfg.lens.learn_aperture, cfg.lens.learn_focus) == ("dof", False, True)
+
+
+def _cells(suite: str, table: int, extra=()):
+    name = f"{suite}/tab{table}"
+    task = [f"+sweep={name}", *extra]
+    cfg = compose(task)
+    assert cfg.hydra.mode.name == "MULTIRUN"
+    assert cfg.report.table == table and cfg.report.suite == suite
+    params = OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=False)
+    return cfg, expand_sweep(params, task)
+
+
+@pytest.mark.parametrize("table", sorted(PAPER_CELLS))
+def test_paper_sweep_cells(table):
+    _skip_without_dsnerf(f"tab{table}")
+    cfg, jobs = _cells("paper", table)
+    assert len(jobs) == PAPER_CELLS[table]
+    assert str(cfg.hydra.sweep.dir) == f"runs/sweeps/paper/tab{table}"
+    keys, dirs = set(), set()
+    for job in jobs:
+        cell = compose(job)
+        keys.add(key_from_config(cell))
+        dirs.add(str(cell.hydra.sweep.subdir))
+        assert cell.hydra.runtime.choices.profile == "paper"
+    assert len(keys) == len(jobs) and len(dirs) == len(jobs), "cells must be distinct, in distinct folders"
+    assert {k.scene for k in keys} == PAPER_SCENES[table]
+    rows = {k.row for k in keys}
+    assert rows == ({"baseline", "aperture_only", "focus_only", "both"} if table == 6 else {"baseline", "both"})
+    assert {k.backbone for k in keys} == ({"dsnerf"} if table == 4 else {"nerf"})
+
+
+@pytest.mark.parametrize("table", sorted(BENCH_CELLS))
+def test_bench_sweep_cells(table):
+    _skip_without_dsnerf(f"tab{table}")
+    cfg, jobs = _cells("bench", table, ["profile=smoke"])
+    assert len(jobs) == BENCH_CELLS[table]
+    scenes = set()
+    for job in jobs:
+        cell = compose(job)
+        assert cell.data.kind == "builtin" and cell.hydra.runtime.choices.profile == "smoke"
+        assert cell.data.train_mix == ("f11" if table == 5 else "alternate")
+        scenes.add(str(cell.data.scene))
+    assert scenes == set(cfg.report.paper_scenes)
+
+
+def test_bench_scenes_exist_in_catalog():
+    if importlib.util.find_spec("dofnerf.data.scenes.catalog") is None:
+        pytest.skip("dofnerf.data.scenes.catalog is not written yet")
+    import dofnerf.data.scenes.catalog as catalog
+
+    names = set(catalog.SCENE_NAMES)
+    for table in BENCH_CELLS:
+        cfg = OmegaConf.load(CONF_DIR / "sweep" / "bench" / f"tab{table}.yaml")
+        assert set(cfg.report.paper_scenes) <= names
+
+
+def test_command_line_narrows_a_sweep_to_one_cell():
+    task = ["+sweep=paper/tab2", "data.scene=kendo", "method=dof"]
+    cfg = compose(task)
+    jobs = expand_sweep(OmegaConf.to_container(cfg.hydra.sweeper.params, resolve=False), task)
+    assert len(jobs) == 1 and "data.scene=kendo" in jobs[0] and "method=dof" in jobs[0]
+
+
+def test_sweep_dirs_are_readable_and_deterministic():
+    a = compose(["+sweep=paper/tab6", "experiment=paper/ablation_camera", "+cell=aperture_only"])
+    b = compose(["+sweep=paper/tab6", "experiment=paper/ablation_camera", "+cell=aperture_only"])
+    assert a.hydra.sweep.subdir == b.hydra.sweep.subdir == "triplet-camera/dof-nerf-aperture_only-paper-s0"

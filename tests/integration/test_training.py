@@ -1,0 +1,161 @@
+"""The training core end to end on CPU (profile=smoke): both phases, resume across the phase boundary,
+frozen-flag ablations, metrics.json, eval and render CLIs."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from dofnerf.config import compose
+from dofnerf.lit.run import train_run
+
+from .conftest import smoke_overrides
+
+REQUIRED_METRIC_KEYS = {
+    "identity", "metrics", "views", "steps", "wall_seconds", "timing_ms", "render_seconds_per_image",
+    "peak_memory_mb", "device", "curve", "lens", "field_evals_per_ray",
+}
+
+
+def _train(tmp_path: Path, *extra: str) -> tuple[dict, Path]:
+    cfg = compose(smoke_overrides(tmp_path, *extra))
+    metrics = train_run(cfg)
+    return metrics, Path(str(cfg.hydra.run.dir))
+
+
+def _weights(run_dir: Path) -> dict[str, torch.Tensor]:
+    ckpt = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    return ckpt["state_dict"]
+
+
+def test_smoke_run_through_both_phases_writes_metrics(tmp_path):
+    metrics, run_dir = _train(tmp_path)
+    assert metrics["status"] == "finished"
+    assert REQUIRED_METRIC_KEYS <= set(metrics)
+    assert metrics["steps"] == 12
+    identity = metrics["identity"]
+    assert identity["method"] == "dof" and identity["backbone"] == "nerf" and identity["scene"] == "cards"
+    assert identity["learn_aperture"] is True and identity["learn_focus"] is True
+    assert len(identity["config_hash"]) == 16
+    # both phases ran: pretrain and joint timings, the scatter ran in the joint phase
+    timing = metrics["timing_ms"]
+    assert timing["pretrain_step_ms"] > 0 and timing["joint_step_ms"] > 0
+    assert metrics["lens"]["summary"]["scatter_steps"] + metrics["lens"]["summary"]["scatter_skipped_in_focus"] == 6
+    # all-in-focus scores of every test view
+    assert len(metrics["views"]) >= 1
+    for view in metrics["views"]:
+        assert 0 < view["psnr"] < 100 and -1 <= view["ssim"] <= 1
+    # learned lens per training image with ground truth from the built-in scene
+    rows = metrics["lens"]["per_image"]
+    assert rows and all(r["K_true"] is not None and r["K_rel_error"] is not None for r in rows)
+    # the file on disk is valid JSON and equals what was returned
+    on_disk = json.loads((run_dir / "metrics.json").read_text())
+    assert on_disk["metrics"] == metrics["metrics"]
+    assert (run_dir / "renders").is_dir() and list((run_dir / "renders").glob("test_*.png"))
+    assert list((run_dir / "previews").glob("step*.png"))
+    assert (run_dir / "logs" / "csv-0" / "metrics.csv").is_file()
+    # a rerun of a finished cell is skipped (returns the stored metrics)
+    again, _ = _train(tmp_path)
+    assert again["wall_seconds"] == metrics["wall_seconds"]
+
+
+def test_resume_across_phase_boundary_is_exact(tmp_path):
+    full, full_dir = _train(tmp_path / "full")
+    stopped, part_dir = _train(tmp_path / "part", "train.stop_at_step=4")
+    assert stopped["status"] == "stopped" and stopped["steps"] == 4
+    ckpt = torch.load(part_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    assert ckpt["global_step"] == 4  # pretrain_steps is 6: the resume crosses the phase boundary
+    resumed, _ = _train(tmp_path / "part")
+    assert resumed["steps"] == 12
+    a, b = _weights(full_dir), _weights(part_dir)
+    assert a.keys() == b.keys()
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, msg=f"{key} differs after resume")
+    assert resumed["metrics"]["psnr"] == pytest.approx(full["metrics"]["psnr"], abs=1e-9)
+
+
+@pytest.mark.parametrize("row,frozen,learned", [("aperture_only", "raw_focus", "raw_K"), ("focus_only", "raw_K", "raw_focus")])
+def test_frozen_lens_parameter_stays_at_its_initial_value(tmp_path, row, frozen, learned):
+    metrics, run_dir = _train(tmp_path, f"lens={row}")
+    state = _weights(run_dir)
+    init = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    from dofnerf.dof.lens import inverse_softplus
+
+    init_value = 0.5
+    expected = inverse_softplus(torch.full_like(state[f"lens.{frozen}"], init_value))
+    torch.testing.assert_close(state[f"lens.{frozen}"], expected, rtol=0, atol=0)
+    assert not torch.allclose(state[f"lens.{learned}"], inverse_softplus(torch.full_like(state[f"lens.{learned}"], init_value)))
+    # the frozen one is not in the optimiser
+    opt_state = init["optimizer_states"][0]
+    names = [g["name"] for g in opt_state["param_groups"]]
+    assert "lens" in names
+    lens_group = opt_state["param_groups"][names.index("lens")]
+    assert len(lens_group["params"]) == 1
+    key = "learn_focus" if frozen == "raw_focus" else "learn_aperture"
+    assert metrics["identity"][key] is False
+
+
+def test_baseline_method_has_no_lens(tmp_path):
+    metrics, _ = _train(tmp_path, "method=nerf")
+    assert metrics["lens"] is None and metrics["identity"]["method"] == "nerf"
+    assert "joint_step_ms" not in metrics["timing_ms"]
+
+
+def test_legacy_units_run(tmp_path):
+    metrics, _ = _train(tmp_path, "method.units=legacy")
+    assert metrics["status"] == "finished"
+    assert all(r["units"] == "legacy" for r in metrics["lens"]["per_image"])
+
+
+def _cli(*args: str, cwd: Path, env_extra: dict | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ)
+    env.update(env_extra or {})
+    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=600)
+
+
+def test_cli_train_eval_render(tmp_path):
+    proc = _cli("dofnerf.cli.train", *smoke_overrides(tmp_path), "hydra/job_logging=disabled", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert "done: dof on cards" in proc.stdout
+    run_dir = next(tmp_path.rglob("metrics.json")).parent
+    assert (run_dir / ".hydra" / "config.yaml").is_file()
+    before = json.loads((run_dir / "metrics.json").read_text())
+
+    proc = _cli("dofnerf.cli.eval", f"run_dir={run_dir}", cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    after = json.loads((run_dir / "metrics.json").read_text())
+    assert after["metrics"]["psnr"] == pytest.approx(before["metrics"]["psnr"], abs=1e-4)
+    assert after["timing_ms"] == before["timing_ms"]
+
+    out = tmp_path / "render"
+    proc = _cli(
+        "dofnerf.cli.render", f"run_dir={run_dir}", f"out={out}", "blades=6", "rotation_deg=15",
+        "frames=4", "video_format=gif", cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert list(out.glob("view_*_dof.png")) and list(out.glob("view_*_aif.png"))
+    assert (out / "focus_sweep.gif").is_file() and (out / "aperture_sweep.gif").is_file()
+    lens = json.loads((out / "lens.json").read_text())
+    assert lens["blades"] == 6
+
+    proc = _cli("dofnerf.cli.render", f"run_dir={run_dir}", f"out={out}", "blades=2", cwd=tmp_path)
+    assert proc.returncode == 2 and "blades=2" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_bad_config_values_stop_before_work(tmp_path):
+    for override, key in [
+        ("train.lr=-1", "train.lr"),
+        ("data.holdout=0", "data.holdout"),
+        ("train.patch_size=1000", "train.patch_size"),
+        ("train.batch_rays=0", "train.batch_rays"),
+    ]:
+        proc = _cli("dofnerf.cli.train", *smoke_overrides(tmp_path), override, "hydra/job_logging=disabled", cwd=tmp_path)
+        assert proc.returncode == 2, (override, proc.stderr[-2000:])
+        assert key in proc.stderr and "Traceback" not in proc.stderr
+    assert not list(tmp_path.rglob("metrics.json"))

@@ -1,0 +1,127 @@
+"""Faults: the watchdog stops on the first non-finite value; kills lose at most one checkpoint interval
+and resumed runs end exactly where an uninterrupted run does; writes are atomic; corrupt checkpoints get
+a clear message."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+from dofnerf.config import compose
+from dofnerf.io import atomic_write_bytes
+from dofnerf.lit.module import NonFiniteError
+from dofnerf.lit.run import train_run
+
+from tests.integration.conftest import smoke_overrides
+
+
+def test_watchdog_stops_on_first_nonfinite_loss(tmp_path, monkeypatch):
+    from dofnerf.backbones.nerf.model import NeRFBackbone
+
+    original = NeRFBackbone.forward
+    calls = {"n": 0}
+
+    def poisoned(self, rays, *, training=False):
+        out = original(self, rays, training=training)
+        if training:
+            calls["n"] += 1
+            if calls["n"] >= 3:
+                out.rgb = out.rgb * float("nan")
+        return out
+
+    monkeypatch.setattr(NeRFBackbone, "forward", poisoned)
+    cfg = compose(smoke_overrides(tmp_path))
+    with pytest.raises(NonFiniteError) as info:
+        train_run(cfg)
+    message = str(info.value)
+    assert "step 2" in message and "loss (rgb" in message
+    assert "debug checkpoint" in message
+    assert list(Path(str(cfg.hydra.run.dir)).rglob("debug-nonfinite-step2.ckpt"))
+    assert not (Path(str(cfg.hydra.run.dir)) / "metrics.json").exists()
+
+
+def _train_cmd(tmp_path: Path, *extra: str) -> list[str]:
+    return [
+        sys.executable, "-m", "dofnerf.cli.train", *smoke_overrides(tmp_path),
+        "train.steps=40", "train.pretrain_steps=20", "checkpoint.every_steps=5", "eval.curve_every=10",
+        "trainer.deterministic=true", "hydra/job_logging=disabled", *extra,
+    ]
+
+
+def _last_step(run_root: Path) -> int:
+    steps = []
+    for ckpt in run_root.rglob("step*.ckpt"):
+        try:
+            steps.append(int(ckpt.stem[4:]))
+        except ValueError:
+            pass
+    return max(steps, default=0)
+
+
+@pytest.mark.slow
+def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
+    env = dict(os.environ)
+    ref_root, kill_root = tmp_path / "ref", tmp_path / "killed"
+    ref = subprocess.run(_train_cmd(ref_root), capture_output=True, text=True, env=env, timeout=600)
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    ref_metrics = json.loads(next(ref_root.rglob("metrics.json")).read_text())
+
+    rng = __import__("random").Random(0)
+    kills = 0
+    for target in sorted(rng.sample(range(6, 36), 3)):
+        proc = subprocess.Popen(_train_cmd(kill_root), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+        deadline = time.time() + 300
+        while time.time() < deadline and _last_step(kill_root) < target and proc.poll() is None:
+            time.sleep(0.05)
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+            kills += 1
+        lost = _last_step(kill_root)
+        assert target - lost < 5 + 5  # at most one checkpoint interval (plus polling slack) is lost
+    assert kills >= 2
+    final = subprocess.run(_train_cmd(kill_root), capture_output=True, text=True, env=env, timeout=600)
+    assert final.returncode == 0, final.stderr[-3000:]
+    metrics = json.loads(next(kill_root.rglob("metrics.json")).read_text())
+    assert metrics["steps"] == ref_metrics["steps"] == 40
+    assert metrics["metrics"]["psnr"] == pytest.approx(ref_metrics["metrics"]["psnr"], abs=1e-9)
+    assert metrics["metrics"]["ssim"] == pytest.approx(ref_metrics["metrics"]["ssim"], abs=1e-9)
+
+
+def test_corrupt_checkpoint_gets_a_clear_message(tmp_path):
+    cfg = compose(smoke_overrides(tmp_path))
+    run_dir = Path(str(cfg.hydra.run.dir))
+    (run_dir / "checkpoints").mkdir(parents=True)
+    (run_dir / "checkpoints" / "last.ckpt").write_bytes(b"not a checkpoint")
+    proc = subprocess.run(
+        [sys.executable, "-m", "dofnerf.cli.train", *smoke_overrides(tmp_path), "hydra/job_logging=disabled"],
+        capture_output=True, text=True, timeout=600,
+    )
+    assert proc.returncode == 2
+    assert "last.ckpt" in proc.stderr and "corrupt" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_atomic_write_survives_a_kill_mid_write(tmp_path):
+    target = tmp_path / "metrics.json"
+    atomic_write_bytes(target, b'{"old": true}')
+    script = (
+        "import time, sys\n"
+        "from dofnerf.io import atomic_write\n"
+        "def slow(p):\n"
+        "    with open(p, 'wb') as f:\n"
+        "        f.write(b'{\"new\": tr'); f.flush(); print('writing', flush=True); time.sleep(30)\n"
+        f"atomic_write({str(target)!r}, slow)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    assert proc.stdout.readline().strip() == "writing"
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert json.loads(target.read_text()) == {"old": True}
