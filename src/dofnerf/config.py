@@ -32,11 +32,17 @@ def instantiate(node: Any, key: str, **kwargs: Any) -> Any:
         factory = hydra_instantiate(node, _partial_=True, _convert_="all")
     except InstantiationException as exc:
         cause = exc.__cause__ or exc
-        raise ConfigError(f"cannot build '{key}' ({target}): {cause}") from None
+        raise ConfigError(f"cannot build '{key}' ({target}): {_one_line(cause)}") from None
     try:
         return factory(**kwargs)
     except (TypeError, ValueError) as exc:
-        raise ConfigError(f"cannot build '{key}' ({target}): {exc}") from None
+        raise ConfigError(f"cannot build '{key}' ({target}): {_one_line(exc)}") from None
+
+
+def _one_line(exc: BaseException) -> str:
+    """An exception's message folded onto one line (Hydra's messages span several)."""
+    text = " ".join(part.strip() for part in str(exc).splitlines() if part.strip())
+    return text or type(exc).__name__
 
 
 def compose(overrides: Sequence[str] = (), config_name: str = "train") -> DictConfig:
@@ -145,6 +151,7 @@ def validate_train_config(cfg: DictConfig) -> None:
     if pretrain > steps:
         raise ConfigError(f"train.pretrain_steps={pretrain} exceeds train.steps={steps}")
     require_positive_int(cfg, "train.batch_rays")
+    require_positive_int(cfg, "train.sparse_batch_rays")
     require_positive_int(cfg, "train.patch_size")
     require_positive_int(cfg, "train.anchor_stride")
     require_choice(cfg, "train.anchor_mode", ["topleft", "center"])

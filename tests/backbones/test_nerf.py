@@ -12,6 +12,7 @@ from omegaconf import OmegaConf
 from dofnerf.api import Rays, RenderOutput, SceneInfo
 from dofnerf.backbones.nerf.model import NeRFBackbone
 from dofnerf.errors import ConfigError
+from dofnerf.ops.volume import alpha_from_density, expected_t, sample_deltas, weights_from_alpha
 
 NDC_SCENE = SceneInfo(ndc=True, near=0.0, far=1.0, ndc_near=1.0, scene_bbox=((-1, -1, -1), (1, 1, 1)), num_images=3)
 METRIC_SCENE = SceneInfo(ndc=False, near=1.0, far=5.0, ndc_near=1.0, scene_bbox=((-3, -3, -6), (3, 3, 0)), num_images=3)
@@ -28,8 +29,12 @@ def ndc_rays(n, seed=0, dtype=torch.float32):
 
 
 def metric_rays(n, seed=0):
+    # dofnerf.data.rays convention: camera-space z component -1; here a camera rotated about y by
+    # 90 degrees (looking down world -x), so the z-depth is t and not t * |d_z|.
     g = torch.Generator().manual_seed(seed)
-    d = torch.cat([torch.rand(n, 2, generator=g) * 0.4 - 0.2, -torch.ones(n, 1)], -1)  # camera z = -1
+    d_cam = torch.cat([torch.rand(n, 2, generator=g) * 0.4 - 0.2, -torch.ones(n, 1)], -1)
+    rot = torch.tensor([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
+    d = d_cam @ rot.T
     return Rays(torch.zeros(n, 3), d, torch.nn.functional.normalize(d, dim=-1), torch.full((n,), 1.0),
                 torch.full((n,), 5.0), torch.zeros(n, dtype=torch.int64), ndc=False)
 
@@ -101,7 +106,18 @@ def test_metric_rays_disparity_in_range():
     assert torch.isfinite(out.disparity).all()
     assert (out.disparity >= 1 / 5 - 1e-6).all() and (out.disparity <= 1 + 1e-6).all()
     _kill_density(model)
-    torch.testing.assert_close(model(metric_rays(4)).disparity, torch.full((4,), 0.2))
+    torch.testing.assert_close(model(metric_rays(4)).disparity, torch.full((4,), 0.2))  # hit nothing: far
+
+
+def test_metric_disparity_is_inverse_camera_depth_of_a_wall():
+    # An opaque wall at camera depth 2 (world x = -2 for the rotated camera of metric_rays).
+    model = tiny(scene=METRIC_SCENE, n_coarse=256, n_fine=0)
+    rays = metric_rays(6)
+    t = torch.linspace(1.0, 5.0, 256).expand(6, 256)
+    density = torch.where(t >= 2.0, 1e4, 0.0)
+    w, _ = weights_from_alpha(alpha_from_density(density, sample_deltas(t, rays.far, rays.directions.norm(dim=-1))))
+    disparity = model._disparity(rays, expected_t(w, t, rays.far))
+    torch.testing.assert_close(disparity, torch.full((6,), 0.5), atol=1e-2, rtol=0)
 
 
 def test_eval_deterministic_training_random():
@@ -202,3 +218,67 @@ def test_yaml_instantiates_with_the_constructor_defaults():
     model = build(scene_info=NDC_SCENE)
     assert isinstance(model, NeRFBackbone) and model.scene_info is NDC_SCENE
     assert isinstance(model(ndc_rays(2)), RenderOutput)
+
+
+def _reference_field(field, xyz_enc, dir_enc):
+    """NeRF's MLP written out literally: per-sample [feature, dir_enc] concatenation, out-of-place ops."""
+    r, s, _ = xyz_enc.shape
+    h = xyz_enc
+    for i, layer in enumerate(field.layers):
+        h = torch.relu(h @ layer.weight.T + layer.bias)
+        if i == field.skip:
+            h = torch.cat([xyz_enc, h], -1)
+    sigma = (h @ field.density.weight.T + field.density.bias)[..., 0]
+    feat = h @ field.feature.weight.T + field.feature.bias
+    w_view = torch.cat([field.color_feature.weight, field.color_dir.weight], dim=1)  # (W/2, W + Dd)
+    v = torch.relu(torch.cat([feat, dir_enc[:, None].expand(r, s, -1)], -1) @ w_view.T + field.color_dir.bias)
+    return sigma, torch.sigmoid(v @ field.rgb.weight.T + field.rgb.bias)
+
+
+def test_field_matches_literal_nerf_mlp_float64():
+    model = tiny(skip=0, depth=3).double()
+    field = model.coarse
+    g = torch.Generator().manual_seed(0)
+    xyz = torch.randn(3, 5, 27, generator=g, dtype=torch.float64)
+    dirs = torch.randn(3, 15, generator=g, dtype=torch.float64)
+    sigma, rgb = field(xyz, field.direction_term(dirs))
+    sigma_ref, rgb_ref = _reference_field(field, xyz, dirs)
+    torch.testing.assert_close(sigma, sigma_ref)
+    torch.testing.assert_close(rgb, rgb_ref)
+    params = list(field.parameters())
+    grads = torch.autograd.grad((sigma * 0.3).sum() + rgb.pow(2).sum(), params)
+    grads_ref = torch.autograd.grad((sigma_ref * 0.3).sum() + rgb_ref.pow(2).sum(), params)
+    for a, b in zip(grads, grads_ref):
+        torch.testing.assert_close(a, b)
+
+
+def test_autocast_bf16_mlp_keeps_rendering_in_float32():
+    model = tiny()
+    rays = ndc_rays(8)
+    ref = model(rays)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        out = model(rays)
+    for v in (out.rgb, out.disparity, out.acc, out.extras["weights"], out.extras["coarse_rgb"]):
+        assert v.dtype == torch.float32 and torch.isfinite(v).all()
+    torch.testing.assert_close(out.rgb, ref.rgb, atol=0.03, rtol=0)
+
+
+def test_without_viewdirs_ignores_directions():
+    model = tiny(use_viewdirs=False)
+    rays = ndc_rays(5)
+    out = model(rays)
+    rays.viewdirs = -rays.viewdirs
+    torch.testing.assert_close(model(rays).rgb, out.rgb)
+    assert torch.isfinite(out.rgb).all() and out.rgb.shape == (5, 3)
+    view = tiny()
+    a = view(rays)
+    rays.viewdirs = -rays.viewdirs
+    assert not torch.allclose(view(rays).rgb, a.rgb)
+
+
+def test_skip_layer_sees_the_encoded_input():
+    model = tiny(depth=3, skip=1)
+    assert [layer.in_features for layer in model.coarse.layers] == [27, 32, 32 + 27]
+    last = tiny(depth=2, skip=1)  # skip after the last layer: the heads see the encoded input
+    assert last.coarse.density.in_features == 32 + 27
+    assert torch.isfinite(last(ndc_rays(3)).rgb).all()

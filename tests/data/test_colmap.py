@@ -209,3 +209,25 @@ def test_colmap_axes_conversion():
     cam_from_world = np.concatenate([rot, (-rot @ c)[:, None]], axis=1)[None]
     c2w = colmap_to_opengl_c2w(cam_from_world)[0]
     np.testing.assert_allclose(c2w, np.concatenate([np.eye(3), c[:, None]], axis=1))
+
+
+def test_colmap_on_builtin_scene_all_in_focus(tmp_path, monkeypatch, capsys):
+    """End to end on the built-in generator's scene (skipped until the generator is importable)."""
+    generate = pytest.importorskip("dofnerf.data.scenes.generate")
+    from dofnerf.data.llff_format import decode_poses_bounds
+
+    monkeypatch.setenv("DOFNERF_CACHE", str(tmp_path / "cache"))
+    root = generate.generate_scene("cards", tmp_path / "cards", width=256, height=192, num_views=9,
+                                   lens_samples=2, aa_samples=4)
+    truth, _, _ = decode_poses_bounds(np.load(Path(root) / "poses_bounds.npy"))
+    result = run_colmap(root, tmp_path / "sfm", camera_model="SIMPLE_PINHOLE")
+    est, _, _ = decode_poses_bounds(np.load(result.poses_bounds_path))
+    s, rot, t = umeyama(est[:, :, 3], truth[:, :, 3])
+    err = np.linalg.norm(s * est[:, :, 3] @ rot.T + t - truth[:, :, 3], axis=1)
+    spread = np.linalg.norm(truth[:, :, 3] - truth[:, :, 3].mean(0), axis=1).mean()
+    print(f"\nbuilt-in cards 256x192, 9 views: centre error max {err.max():.5f} = {err.max() / spread:.4f} of spread, "
+          f"{result.num_points} points, reproj {result.mean_reprojection_error_px:.3f}px, {result.seconds:.1f}s")
+    assert err.max() / spread < 0.05
+    # the triplet folder itself loads with the COLMAP points once they sit next to it
+    scene = load_scene(root, holdout=4)
+    assert scene.lens_truth is not None and scene.extras["depth"].shape == (9, 192, 256)

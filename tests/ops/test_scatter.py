@@ -106,6 +106,20 @@ def test_chunked_classes_give_identical_bits(monkeypatch):
     assert torch.equal(full, chunked)
 
 
+def test_plain_loop_path_gives_identical_bits(monkeypatch):
+    # the CUDA code path (python loop of in-place adds instead of foreach), exercised on the CPU
+    rad, S = _inputs(12, 1, 9, 8, 3, max_r=4.0, dtype=torch.float32)
+    runs = []
+    for devices in (("cpu",), ()):
+        monkeypatch.setattr(scatter_mod, "_FOREACH_DEVICES", devices)
+        a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
+        y = scatter_defocus(a, b, gamma=2)
+        y.square().sum().backward()
+        runs.append((y.detach(), a.grad, b.grad))
+    for x, y in zip(*runs):
+        assert torch.equal(x, y)
+
+
 @pytest.mark.parametrize("blades", [None, 5])
 def test_chunked_backward_recomputes_weights_exactly(monkeypatch, blades):
     rad, S = _inputs(8, 2, 7, 6, 3, max_r=3.4)

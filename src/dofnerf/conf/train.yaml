@@ -39,6 +39,8 @@ train:
   lr_decay_factor: 0.1  # lr * factor ** (step / lr_decay_steps), the counter is not reset at the phase switch
   grad_clip: null
   precision: 32-true
+  sparse_batch_rays: 512  # depth-supervised backbones (DS-NeRF): sparse-depth rays per step
+  group_lr: {}          # per parameter-group learning rates, e.g. train.group_lr.decoder=1e-3 (default: train.lr or the backbone's default_lrs())
   stop_at_step: null    # stop (with a checkpoint) after this step; rerun the same command to resume
 
 eval:

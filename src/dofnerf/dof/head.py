@@ -45,7 +45,8 @@ class ScatterHead:
         units: "physical" or "legacy" (see :func:`lens_disparity`).
         scatter_coarse: also scatter keys other than "rgb" (e.g. "coarse_rgb").
         in_focus_radius_px: a patch whose largest |S| is below this is returned unblurred (an image
-            whose aperture collapsed to in-focus costs no scatter).
+            whose aperture collapsed to in-focus costs no scatter); while the lens needs a gradient the
+            3x3 scatter still runs for its gradient only, so the lens can leave the in-focus zone.
         ndc_near: NDC near plane, for legacy units.
     """
 
@@ -87,12 +88,26 @@ class ScatterHead:
             (name -> (B, H, W, 3) blurred colours, the (B, H, W) radius used, whether scatter ran).
         """
         radius = self.radius(disparity, K, focus_disparity)
-        if float(radius.detach().abs().max()) < self.in_focus_radius_px:
+        in_focus = float(radius.detach().abs().max()) < self.in_focus_radius_px
+        if in_focus and not (torch.is_grad_enabled() and radius.requires_grad):
             return dict(colours), radius, False
-        out = {}
-        for name, colour in colours.items():
-            if name != "rgb" and not self.scatter_coarse:
-                out[name] = colour
-                continue
-            out[name] = scatter_defocus(colour, radius, gamma=self.gamma, blades=self.blades, rotation=self.rotation)
-        return out, radius, True
+        names = [n for n in colours if n == "rgb" or self.scatter_coarse]
+        out = {n: colours[n] for n in colours if n not in names}
+        # One call for all colours: the weights depend on the radius only (shared, since every colour is
+        # scattered with the final disparity), so stacking along channels is exact and computes each
+        # weight map once instead of once per colour.
+        stacked = torch.cat([colours[n] for n in names], dim=-1)
+        if in_focus:
+            # In-focus skip with a live lens gradient: the forward value is the unblurred colour (as
+            # when skipped), d/d(colour) the identity, and d/d(radius) that of the scatter at this
+            # radius. Returning the colour alone would give K and the focus no gradient at all, so
+            # an aperture driven below the threshold could never grow again (a dead lens, like the
+            # released code's relu). The scatter at |S| < in_focus_radius_px is a 3x3 gather.
+            blurred = scatter_defocus(stacked.detach(), radius, gamma=self.gamma, blades=self.blades,
+                                      rotation=self.rotation)
+            blurred = stacked + (blurred - blurred.detach())
+        else:
+            blurred = scatter_defocus(stacked, radius, gamma=self.gamma, blades=self.blades, rotation=self.rotation)
+        for i, name in enumerate(names):
+            out[name] = blurred[..., 3 * i : 3 * i + 3]
+        return out, radius, not in_focus

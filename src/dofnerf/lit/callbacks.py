@@ -81,7 +81,9 @@ class CurveCallback(L.Callback):
             self.points[-1] = point
         else:
             self.points.append(point)
-        pl_module.log("test_psnr", result["psnr"], prog_bar=True, on_step=True)
+        pl_module.last_test_psnr = result["psnr"]
+        for logger in trainer.loggers:
+            logger.log_metrics({"curve/test_psnr": result["psnr"], "curve/wall_seconds": self.train_seconds}, step=step)
         if self.preview_dir is not None:
             index = ids[0]
             image = result["images"][index]
@@ -106,6 +108,8 @@ class PhaseProgressBar(TQDMProgressBar):
         items.pop("v_num", None)
         if hasattr(pl_module, "phase"):
             items["phase"] = pl_module.phase()
+        if getattr(pl_module, "last_test_psnr", None) is not None:
+            items["test_psnr"] = f"{pl_module.last_test_psnr:.2f}"
         return items
 
 

@@ -191,6 +191,7 @@ def train_run(cfg: DictConfig) -> dict:
         anchor_mode=str(train.anchor_mode),
         seed=int(cfg.seed),
         num_pretrain_steps=int(train.pretrain_steps),
+        sparse_batch_rays=int(train.get("sparse_batch_rays", 512)),
     )
     datamodule.setup()
     plain = plain_config(cfg)

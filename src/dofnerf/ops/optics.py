@@ -107,7 +107,7 @@ def _per_batch(value: Tensor | float, like: Tensor, name: str) -> Tensor:
     """Make a scalar or (B,) value broadcast over ``like`` of shape (B, ...)."""
     if not isinstance(value, Tensor):
         return torch.tensor(float(value), dtype=like.dtype, device=like.device)
-    t = value
+    t = value.to(device=like.device)
     if not t.is_floating_point():
         t = t.to(like.dtype)
     if t.ndim == 0:

@@ -20,27 +20,33 @@ identical bits (CPU and CUDA).
 
 Implementation (:func:`scatter_defocus`): offsets that share the same weight function of r (the 8
 symmetric copies of (|dx|, |dy|) for the round kernel; offsets with equal l and k for the polygon) form
-one *class*; per class the weight map is computed once over the source pixels and then shift-added to
-the targets for each offset of the class. A custom autograd Function holds only the inputs (no
-per-offset tensors) and recomputes the weights in its analytic backward, so memory is a few (B, H, W, C+1)
-buffers whatever the radius. :func:`scatter_defocus_simple` is the plain-autograd, offset-by-offset
-version of the same gather (slow path, used by tests as a second reference).
+one *class*. Per chunk of classes the weight maps are computed at once over the source pixels, as
+``sigmoid(8 (r k - l)) / (r^2 + 0.2)`` (equal to the tanh form; 1 + tanh(z) loses digits in float32 for
+z << 0, sigmoid does not), and each class map is shift-added to the targets for every offset of the class
+through views of one padded accumulator (one ``torch._foreach_add_`` call on CPU: a C++ loop of in-place
+adds in list order; a plain loop on CUDA, where foreach may run pairs concurrently). A custom autograd
+Function with an analytic backward (a mirrored gather of the incoming gradient per class) keeps only the
+inputs, plus the weight maps when all classes fit in one chunk; work buffers are bounded by
+:data:`CHUNK_ELEMENTS`, never (B, H, W, (2R+1)^2, C). :func:`scatter_defocus_simple` is the
+plain-autograd, offset-by-offset version of the same gather with the literal window test (slow path,
+used by tests as a second reference).
 
 Numerics (every guard is a named constant below, with a test):
 
 - the normaliser W never vanishes: every pixel receives itself (o = 0) with weight >= 0.5 / (r^2 + 0.2);
 - ``x^(1/gamma)`` has an infinite slope at x = 0 (radiance exactly 0): the normalised value is clamped
   at :data:`ROOT_MIN_RADIANCE`\\ ``^gamma`` before the root (see there);
-- window edge (r at or near an integer): when r crosses an integer n the window grows from n to n + 1;
-  the newly included pixels have l >= n + 1 >= r + 1, so their weight is at most
-  0.5 (1 + tanh(-4)) / (r^2 + 0.2) ~ e^-8 / (r^2 + 0.2) ~ 3.4e-4 / (r^2 + 0.2), against at least
-  0.5 / (r^2 + 0.2) for the source's own pixel: the output jumps by < 0.07% of the pixel there, and the
-  gradient (piecewise smooth, the mask is piecewise constant) stays finite. Forward and backward match
-  the reference exactly at and next to integers because both take the same floor of the same value;
-- ``K = 0`` is not an identity: with all radii 0 each pixel still takes 4 e^-8 + 4 e^-8 sqrt 2 ~ 0.28%
-  of its value from its 8 neighbours (see :func:`zero_radius_leak`); callers skip the scatter for
-  all-in-focus renders;
-- r = |S| has a kink at S = 0; its gradient there is taken as 0 (torch's sign(0) convention).
+- window edge (r at or within 1e-6 of an integer): the half-width floor(r) + 1 jumps from n to n + 1 when
+  r reaches the integer n; the newly included ring has l >= n + 1 = r + 1, so each of its pixels gets
+  at most 0.5 (1 + tanh(-4)) / (r^2 + 0.2) ~ 3.4e-4 / (r^2 + 0.2) from the source, 6.7e-4 of what the
+  source gives its own pixel (diagonal ring pixels far less). So the output is continuous up to that
+  small step, and the gradient (piecewise smooth; the mask is piecewise constant) stays finite. The op
+  and the reference take the same floor of the same value, so they agree at and next to integers;
+- ``K = 0`` is not an identity: with all radii 0 each pixel still takes (4 e^-8 + 4 e^-(8 sqrt 2)) / 0.5
+  ~ 0.28% of its value from its 8 neighbours (see :func:`zero_radius_leak`); callers skip the scatter
+  for all-in-focus renders;
+- r = |S| has a kink at S = 0; its gradient there is taken as 0 (torch's sign(0) convention);
+- |S| above :data:`MAX_DEFOCUS_RADIUS` raises (float32 overflow of r^2 otherwise).
 """
 
 from __future__ import annotations
@@ -247,11 +253,15 @@ def _offset_views(padded: Tensor, H: int, W: int) -> list[Tensor]:
     return [t for row in v.unbind(0) for t in row.unbind(0)]
 
 
+_FOREACH_DEVICES = ("cpu",)
+"""Device types whose ``torch._foreach_add_`` is a sequential C++ loop (safe for overlapping targets)."""
+
+
 def _add_pairs(dst: list[Tensor], src: list[Tensor]) -> None:
     """dst[i] += src[i] in list order (destinations overlap, so strictly sequential)."""
     if not dst:
         return
-    if dst[0].device.type == "cpu":
+    if dst[0].device.type in _FOREACH_DEVICES:
         # CPU foreach is a C++ loop of in-place adds in list order (same result as the loop below).
         torch._foreach_add_(dst, src)
     else:

@@ -35,7 +35,7 @@ class TinyFieldBackbone(Backbone):
         self.background = nn.Parameter(torch.zeros(3))  # sigmoid -> the background colour
 
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
-        # two groups, so that train.group_lr.background=... can give the background its own rate
+        # two groups, so that +train.group_lr.background=... can give the background its own rate
         return {"field": list(self.mlp.parameters()), "background": [self.background]}
 
     def forward(self, rays: Rays, *, training: bool = False) -> RenderOutput:

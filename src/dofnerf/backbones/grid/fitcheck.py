@@ -102,25 +102,30 @@ def psnr(a: Tensor, b: Tensor) -> float:
     return -10.0 * math.log10(max(mse, 1e-12))
 
 
-def make_optimizer(model: GridBackbone) -> torch.optim.Optimizer:
+def make_optimizer(model: GridBackbone, lr_scale: float = 1.0) -> torch.optim.Optimizer:
     lrs = model.default_lrs()
-    groups = [{"params": p, "lr": lrs[name], "name": name} for name, p in model.param_groups().items()]
+    groups = [{"params": p, "lr": lrs[name] * lr_scale, "name": name}
+              for name, p in model.param_groups().items()]
     return torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15)
 
 
 def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval_every: int,
-        seed: int = 0, log=print) -> list[dict]:
+        seed: int = 0, log=print, lr_scale: float = 1.0) -> list[dict]:
     """Train on random rays of the training views; returns the (step, seconds, psnr, stats) log."""
     gen = torch.Generator().manual_seed(seed)
     test = scene.view_slice(scene.test_view)
     train_idx = torch.cat([torch.arange(scene.rgb.shape[0])[scene.view_slice(v)]
                            for v in range(scene.num_views) if v != scene.test_view])
-    opt = make_optimizer(model)
-    history, train_s = [], 0.0
+    opt = make_optimizer(model, lr_scale)
+    history, train_s, cpu_s, train_mse = [], 0.0, 0.0, []
     for step in range(steps + 1):
         if step % eval_every == 0 or step == steps:
             out = model.render_rays_chunked(scene.rays[test], chunk=8192)
-            rec = {"step": step, "train_s": round(train_s, 2), "psnr": round(psnr(out.rgb, scene.rgb[test]), 2),
+            mse = sum(train_mse) / max(len(train_mse), 1)
+            train_psnr = -10.0 * math.log10(max(mse, 1e-12)) if train_mse else float("nan")
+            train_mse.clear()
+            rec = {"step": step, "train_s": round(train_s, 2), "cpu_s": round(cpu_s, 2),
+                   "psnr": round(psnr(out.rgb, scene.rgb[test]), 2), "train_psnr": round(train_psnr, 2),
                    "field_evals_per_ray": round(out.stats["field_evals_per_ray"], 1),
                    "color_evals_per_ray": round(out.stats["color_evals_per_ray"], 1),
                    "occupied": round(out.stats["occupied_fraction"], 3)}
@@ -128,17 +133,19 @@ def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval
             log(json.dumps(rec))
         if step == steps:
             break
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         model.on_train_step(step)
         sel = train_idx[torch.randint(len(train_idx), (batch,), generator=gen)]
         out = model(scene.rays[sel], training=True)
         loss = (out.rgb - scene.rgb[sel]).square().mean()
+        train_mse.append(float(loss.detach()))
         for v in model.extra_losses(out, {}, step=step).values():
             loss = loss + v
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
         train_s += time.perf_counter() - t0
+        cpu_s += time.process_time() - c0
     return history
 
 
@@ -180,6 +187,7 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--eval-every", type=int, default=250)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--lr-scale", type=float, default=1.0, help="multiplies every default_lrs() entry")
     ap.add_argument("--bench", action="store_true", help="time forward+backward instead of fitting")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="constructor overrides, values as JSON (e.g. num_samples=24)")
@@ -192,7 +200,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.bench:
         print(json.dumps(bench(model, scene)))
         return
-    fit(model, scene, args.steps, args.batch, args.eval_every, seed=args.seed)
+    fit(model, scene, args.steps, args.batch, args.eval_every, seed=args.seed, lr_scale=args.lr_scale)
 
 
 if __name__ == "__main__":

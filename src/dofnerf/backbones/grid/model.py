@@ -45,7 +45,8 @@ from dofnerf.ops.volume import (
 
 #: Default learning rates per parameter group (Adam), used by the optimiser when the config does not
 #: set ``optim.lr.<group>``. Grids take a much higher rate than MLPs (TensoRF / K-Planes practice).
-DEFAULT_LRS: dict[str, float] = {"field": 2e-2, "decoder": 5e-3, "proposal": 2e-2}
+#: Tuned with ``python -m dofnerf.backbones.grid.fitcheck`` (2e-2 / 5e-3 plateaued near 20 dB there).
+DEFAULT_LRS: dict[str, float] = {"field": 6e-3, "decoder": 1.5e-3, "proposal": 6e-3}
 
 
 class GridDecoder(nn.Module):
@@ -111,8 +112,8 @@ class GridBackbone(Backbone):
         geo_features: int = 15,
         dir_freqs: int = 2,
         density_activation: str = "trunc_exp",
-        num_proposal_samples: int = 64,
-        num_samples: int = 32,
+        num_proposal_samples: int = 48,
+        num_samples: int = 24,
         proposal_resolution: int = 65,
         proposal_features: int = 8,
         proposal_hidden: int = 16,

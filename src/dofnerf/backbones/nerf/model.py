@@ -16,9 +16,13 @@ Speed-ups that leave the function unchanged:
 - the view-direction encoding, and its product with the direction half of the colour layer's
   weight, are computed once per ray, not once per sample (the colour layer's input is
   ``[feature, dir_enc]``, so its pre-activation is ``W_f feature + (W_d dir_enc + b)``);
-- 2-D contiguous activations and in-place ReLUs (no reshape copies, fewer large allocations).
-  (Fusing the density head into the feature layer was measured slower: slicing its output made
-  non-contiguous copies forward and zero-filled gradients backward.)
+- 2-D contiguous activations and in-place ReLUs (fewer large allocations; within timing noise on
+  2 CPU cores). Fusing the density head into the feature layer measured no faster (slicing its
+  output costs copies forward and zero-filled gradients backward), so the layout stays NeRF's.
+The step is matmul-bound (about 70% of CPU time in mm/addmm for the paper config).
+
+Mixed precision: the MLPs may run under ``torch.autocast`` (bf16 measured 2.2x to 2.7x faster per CPU
+step on an AVX512-BF16 machine); sampling and volume rendering always run in the rays' dtype with autocast off.
 """
 
 from __future__ import annotations
@@ -224,33 +228,38 @@ class NeRFBackbone(Backbone):
         points = rays.origins[:, None, :] + t[..., None] * rays.directions[:, None, :]  # (N, S, 3)
         xyz_enc = positional_encoding(points, self.xyz_freqs)
         raw_density, rgb = self._field(field, xyz_enc, dir_enc)
-        if training and self.raw_noise_std > 0:
-            raw_density = raw_density + torch.randn_like(raw_density) * self.raw_noise_std
-        density = activate_density(raw_density, self.density_activation)
-        dir_norm = torch.linalg.vector_norm(rays.directions, dim=-1)
-        deltas = sample_deltas(t, rays.far, dir_norm)
-        weights, _ = weights_from_alpha(alpha_from_density(density, deltas))
-        t_hit = expected_t(weights, t, rays.far)
-        return _Pass(
-            rgb=composite(rgb, weights),
-            disparity=self._disparity(rays, t_hit),
-            acc=accumulation(weights),
-            weights=weights,
-            t=t,
-        )
+        # Volume rendering in the rays' precision even if the MLP ran under autocast (bf16 cumsums,
+        # exps and the compositing einsum would lose the transmittance and the colour's low bits).
+        with torch.autocast(device_type=t.device.type, enabled=False):
+            raw_density, rgb = raw_density.to(t.dtype), rgb.to(t.dtype)
+            if training and self.raw_noise_std > 0:
+                raw_density = raw_density + torch.randn_like(raw_density) * self.raw_noise_std
+            density = activate_density(raw_density, self.density_activation)
+            dir_norm = torch.linalg.vector_norm(rays.directions, dim=-1)
+            deltas = sample_deltas(t, rays.far, dir_norm)
+            weights, _ = weights_from_alpha(alpha_from_density(density, deltas))
+            t_hit = expected_t(weights, t, rays.far)
+            return _Pass(
+                rgb=composite(rgb, weights),
+                disparity=self._disparity(rays, t_hit),
+                acc=accumulation(weights),
+                weights=weights,
+                t=t,
+            )
 
     @staticmethod
     def _disparity(rays: Rays, t_hit: Tensor) -> Tensor:
         """Inverse depth of the expected termination t (N,).
 
-        NDC rays: ``(1 - t) / ndc_near`` (exact). Metric rays: the camera's viewing axis is not in
-        :class:`Rays`, so z-depth is taken as ``t * |d_z|`` (the point is ``o + t d``, d not
-        unit): exact when the world z axis is the camera's viewing axis (forward-facing scenes after
-        pose recentring) and, for unit directions, the same as ``t |d_z| / |d|``.
+        NDC rays: ``(1 - t) / ndc_near`` (exact). Metric rays: the z-depth is t itself, because
+        ``dofnerf.data.rays`` builds directions whose camera-space z component is -1 (NeRF's
+        get_rays convention: ``d = R (x, y, -1)``), so ``o + t d`` lies t in front of the camera
+        along its viewing axis, for any camera orientation. (A data source with unit directions
+        would need ``t * (d . axis)``; the camera axis is not part of :class:`Rays`.)
         """
         if rays.ndc:
             return ndc_disparity(t_hit, rays.ndc_near)
-        return metric_disparity(t_hit * rays.directions[:, 2].abs())
+        return metric_disparity(t_hit)
 
 
 def _check_config(**cfg) -> None:

@@ -1,6 +1,6 @@
 # @package backbone
-# NeRF sized for 2 CPU cores.
+# NeRF sized for 2 CPU cores (about 40-50 ms per 512-ray step; see docs/benchmarks.md).
 depth: 4
 width: 64
-n_coarse: 32
-n_fine: 32
+n_coarse: 16
+n_fine: 16

@@ -3,7 +3,7 @@
 train:
   steps: 3000
   pretrain_steps: 1500
-  batch_rays: 1024
+  batch_rays: 512
   patch_size: 32
   anchor_stride: 8
   lr: 5.0e-3
@@ -13,3 +13,5 @@ eval:
   curve_every: 250
 checkpoint:
   every_steps: 500
+lens:
+  lr: 5.0e-2            # a short joint phase needs the lens to move faster than the paper's schedule

@@ -135,7 +135,7 @@ def _deep() -> SceneSpec:
             _card((-0.22, -0.12, -1.2), 0.32, 0.32, "immunohistochemistry", mask="disk"),
             _card((0.55, 0.15, -2.5), 0.8, 0.6, "chelsea"),
             Sphere((-0.9, 0.4, -6.0), 0.9, "colorwheel", highlight=1.0),
-            _card((-2.4, -1.7, -12.0), 3.6, 3.6, "rocket", mask="flower"),
+            _card((2.0, -2.2, -12.0), 3.2, 3.2, "rocket", mask="flower"),
             _wall(30.0, "camera", aspect=1.0, margin=3.0),
         ),
         aperture_diameter=aperture_for_k(8.0),

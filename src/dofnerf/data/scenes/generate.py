@@ -189,7 +189,7 @@ def generate_scene(
         from dofnerf.data.scenes.synthetic import synthesize_dof
 
         entries = [e for e in entries if e["kind"] == "f11"]
-        entries += synthesize_dof(out_dir, factor=factor)
+        entries += synthesize_dof(out_dir, factor=factor, overwrite=True)
         entries.sort(key=lambda e: (e["index"], KINDS.index(e["kind"])))
     poses = np.stack([np.asarray(c.c2w_array()) for c in cameras])
     atomic_write(out_dir / "poses_bounds.npy",
@@ -220,11 +220,13 @@ def generate_scene(
 
 
 def _write_image(out_dir: Path, kind: str, index: int, linear: torch.Tensor, factor: Optional[int],
-                 folder: str = "images") -> None:
-    write_png(out_dir / folder / kind / f"{index:03d}.png", to_uint8(linear_to_srgb(linear.double()).numpy()))
+                 name: Optional[str] = None) -> None:
+    """sRGB-encode and write ``images/<kind>/<name>.png`` (name: NNN) and the ``images_<factor>`` copy."""
+    stem = f"{index:03d}" if name is None else name
+    write_png(out_dir / "images" / kind / f"{stem}.png", to_uint8(linear_to_srgb(linear.double()).numpy()))
     if factor is not None and factor > 1:
         small = _downsample_linear(linear.double(), factor)
-        write_png(out_dir / f"{folder}_{factor}" / kind / f"{index:03d}.png", to_uint8(linear_to_srgb(small).numpy()))
+        write_png(out_dir / f"images_{factor}" / kind / f"{stem}.png", to_uint8(linear_to_srgb(small).numpy()))
 
 
 def default_cache_root() -> Path:
@@ -297,3 +299,27 @@ def builtin_scene_path(
             if tmp.exists():
                 shutil.rmtree(tmp, ignore_errors=True)
     return final
+
+
+def render_contact_sheet(out_png: str | os.PathLike, names: Optional[list[str]] = None, *, width: int = 128,
+                         height: int = 96, view: int = 9, num_views: int = 24, seed: int = 0) -> Path:
+    """One row per scene: f11 | f4_obj | f4_bak | normalised disparity (white: near), for one view,
+    rendered exactly as :func:`generate_scene` renders it. Returns the PNG path."""
+    from dofnerf.data.scenes.catalog import SCENE_NAMES
+
+    rows = []
+    for name in names or list(SCENE_NAMES):
+        spec = get_scene_spec(name)
+        camera = scene_cameras(spec, width, height, num_views)[view]
+        compiled = CompiledScene(spec.primitives, camera.focal_px, background=spec.background)
+        base = seed * 10_007 + view * len(KINDS)
+        tiles = [render(compiled, camera, None, AA_SAMPLES, base)]
+        for k, focus in ((1, spec.focus_obj), (2, spec.focus_bak)):
+            tiles.append(render_adaptive(compiled, camera, ThinLens(spec.aperture_diameter, focus),
+                                         spec.lens_samples, base + k)[0])
+        srgb = [linear_to_srgb(t.double()) for t in tiles]
+        disp = 1.0 / render_depth(compiled, camera).double()
+        disp = (disp - disp.min()) / max(float(disp.max() - disp.min()), 1e-12)
+        srgb.append(disp[..., None].expand(-1, -1, 3))
+        rows.append(torch.cat(srgb, dim=1))
+    return write_png(out_png, to_uint8(torch.cat(rows, dim=0).numpy()))

@@ -39,7 +39,7 @@ SPHERE_AMBIENT = 0.35
 """Fraction of a sphere's texture radiance that is unshaded (the rest follows a fixed key light)."""
 SPHERE_KEY_LIGHT = (-0.4, 0.55, 0.73)
 """Direction (towards the light, world axes) of the baked key light on spheres."""
-TEXELS_PER_PIXEL = 2.0
+TEXELS_PER_PIXEL = 1.0
 """Texture prefilter: a texture is resized to about this many texels per image pixel at the nearest
 depth its primitive is seen at (enough for bilinear lookups, small enough not to alias)."""
 
@@ -194,6 +194,8 @@ def intersect_quad(quad: Quad, origins: Tensor, directions: Tensor) -> tuple[Ten
     Returns:
         t (R,) ray parameter of the hit (inf where missed), hit (R,) bool, u (R,), v (R,) quad coordinates.
     """
+    if quad.edge_u[1] == quad.edge_u[2] == 0.0 and quad.edge_v[0] == quad.edge_v[2] == 0.0:
+        return _intersect_fronto_quad(quad, origins, directions)
     dtype = origins.dtype
     p0 = torch.tensor(quad.origin, dtype=dtype)
     eu = torch.tensor(quad.edge_u, dtype=dtype)
@@ -209,6 +211,19 @@ def intersect_quad(quad: Quad, origins: Tensor, directions: Tensor) -> tuple[Ten
     rel = origins + t[:, None] * directions - p0
     u = rel @ dual_u
     v = rel @ dual_v
+    hit = ok & (t > RAY_T_MIN) & (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1)
+    if quad.mask != "rect":
+        hit = hit & mask_inside(quad.mask, u.clamp(0, 1), v.clamp(0, 1))
+    return torch.where(hit, t, torch.full_like(t, math.inf)), hit, u, v
+
+
+def _intersect_fronto_quad(quad: Quad, origins: Tensor, directions: Tensor) -> tuple[Tensor, Tensor, Tensor, Tensor]:
+    """Fast path of :func:`intersect_quad` for a quad with edge_u along x and edge_v along y."""
+    dz = directions[:, 2]
+    ok = dz.abs() > PARALLEL_DENOM_EPS
+    t = (quad.origin[2] - origins[:, 2]) / torch.where(ok, dz, torch.ones_like(dz))
+    u = (origins[:, 0] + t * directions[:, 0] - quad.origin[0]) / quad.edge_u[0]
+    v = (origins[:, 1] + t * directions[:, 1] - quad.origin[1]) / quad.edge_v[1]
     hit = ok & (t > RAY_T_MIN) & (u >= 0) & (u <= 1) & (v >= 0) & (v <= 1)
     if quad.mask != "rect":
         hit = hit & mask_inside(quad.mask, u.clamp(0, 1), v.clamp(0, 1))

@@ -81,6 +81,15 @@ def stratified_unit_square(num_pixels: int, samples: int, generator: torch.Gener
     return (torch.stack([perm_x, perm_y], dim=-1) + jitter) / samples
 
 
+def _pairing_stride(samples: int) -> int:
+    """An integer near 0.618 * samples that is coprime with ``samples`` (so i -> stride * i mod S is a
+    permutation that sends neighbouring pixel strata to distant lens strata)."""
+    stride = max(1, int(round(0.6180339887 * samples)))
+    while math.gcd(stride, samples) != 1:
+        stride += 1
+    return stride
+
+
 def concentric_disk(square: Tensor) -> Tensor:
     """Shirley-Chiu concentric map of [0, 1)^2 onto the unit disk (area-preserving, keeps strata).
 
@@ -104,7 +113,7 @@ def _camera_rays(camera: Camera, pixel_xy: Tensor, lens_xy: Tensor | None, lens:
     Returns origins (R, 3), directions (R, 3) float32 (camera-frame z component of direction: -1 for
     pinhole rays, -F for thin-lens rays).
     """
-    c2w = torch.from_numpy(camera.c2w_array())
+    c2w = torch.from_numpy(camera.c2w_array()).to(pixel_xy.dtype)
     w, h, f = camera.width, camera.height, camera.focal_px
     dir_cam = torch.stack(
         [(pixel_xy[:, 0] - w / 2.0) / f, -(pixel_xy[:, 1] - h / 2.0) / f, -torch.ones_like(pixel_xy[:, 0])], dim=-1
@@ -189,8 +198,8 @@ def render(
         pairing = torch.argsort(torch.rand((p, samples), generator=gen), dim=1)
         lens_sq = torch.gather(lens_sq, 1, pairing[..., None].expand(p, samples, 2))
         base = torch.stack([(sel % w).to(torch.float64), torch.div(sel, w, rounding_mode="floor").to(torch.float64)], -1)
-        pixel_xy = (base[:, None, :] + sub).reshape(-1, 2)
-        lens_xy = concentric_disk(lens_sq).reshape(-1, 2)
+        pixel_xy = (base[:, None, :] + sub).reshape(-1, 2).float()
+        lens_xy = concentric_disk(lens_sq.float()).reshape(-1, 2)
         origins, directions = _camera_rays(camera, pixel_xy, lens_xy, lens)
         t, _, radiance = scene.trace(origins, directions, active)
         out[start : start + p] = (radiance.double().reshape(p, samples, 3).sum(1) / samples).float()
@@ -205,8 +214,14 @@ def render(
     return (out, max_coc) if return_max_coc else out
 
 
-PILOT_SAMPLES = 64
-"""Rays per pixel of the first pass of :func:`render_adaptive` (an 8 x 8 stratified grid)."""
+PILOT_SAMPLES = 16
+"""Rays per pixel of the first (classification) pass of :func:`render_adaptive` (a 4 x 4 grid)."""
+BLUR_MASK_DILATION_PX = 2
+"""The not-in-focus mask of the pilot pass is grown by this many pixels: a few pilot rays can miss a
+thin sliver of blurred occluder that the full ray bundle of a pixel does see."""
+IN_FOCUS_SAMPLES = 64
+"""Rays per pixel for the pixels :func:`render_adaptive` finds in focus (as many as the anti-aliased
+pinhole images get)."""
 IN_FOCUS_COC_PX = 0.5
 """A pixel all of whose pilot rays hit points with a CoC radius below this (pixels) is *in focus*: the
 lens moves its rays by less than the pixel footprint, so its pilot samples are as good as an
@@ -222,23 +237,32 @@ def render_adaptive(
     pilot_samples: int = PILOT_SAMPLES,
     in_focus_coc_px: float = IN_FOCUS_COC_PX,
 ) -> tuple[Tensor, float]:
-    """Two-pass render: ``pilot_samples`` rays everywhere, then ``samples`` fresh rays for every pixel
-    that is not in focus (see :data:`IN_FOCUS_COC_PX`).
+    """Adaptive render: a ``pilot_samples`` pass classifies pixels; those in focus (see
+    :data:`IN_FOCUS_COC_PX`) get :data:`IN_FOCUS_SAMPLES` fresh rays, the others ``samples``.
 
-    Re-rendered pixels use only their second-pass samples (an independent stratified set), so every
-    pixel is an unbiased estimate. With ``samples <= pilot_samples`` this is :func:`render`.
+    The pilot only classifies; every pixel's value comes from one fresh stratified set, so it is an
+    unbiased estimate. With ``samples <= pilot_samples`` this is :func:`render`.
 
     Returns:
         (H, W, 3) float32 linear radiance, and the fraction of pixels that were re-rendered.
     """
     if samples <= pilot_samples:
         return render(scene, camera, lens, samples, seed), 0.0
-    mean, max_coc = render(scene, camera, lens, pilot_samples, seed, return_max_coc=True)
-    noisy = (max_coc > in_focus_coc_px).reshape(-1).nonzero().squeeze(1)
-    flat = mean.reshape(-1, 3).clone()
-    if noisy.numel():
-        flat[noisy] = render(scene, camera, lens, samples, seed + 7_919, pixel_ids=noisy)
-    return flat.reshape(mean.shape), float(noisy.numel()) / float(flat.shape[0])
+    _, max_coc = render(scene, camera, lens, pilot_samples, seed, return_max_coc=True)
+    blurred = (max_coc > in_focus_coc_px).float()[None, None]
+    # a pixel whose pilot rays just missed a blurred occluder sits next to pixels whose rays hit it
+    width = 2 * BLUR_MASK_DILATION_PX + 1
+    blurred = torch.nn.functional.max_pool2d(blurred, width, stride=1, padding=BLUR_MASK_DILATION_PX)
+    blurred = blurred[0, 0].reshape(-1) > 0
+    flat = torch.empty((blurred.numel(), 3), dtype=torch.float32)
+    sharp_ids = (~blurred).nonzero().squeeze(1)
+    blurred_ids = blurred.nonzero().squeeze(1)
+    if sharp_ids.numel():
+        flat[sharp_ids] = render(scene, camera, lens, min(samples, IN_FOCUS_SAMPLES), seed + 7_919, pixel_ids=sharp_ids)
+    if blurred_ids.numel():
+        flat[blurred_ids] = render(scene, camera, lens, samples, seed + 15_838, pixel_ids=blurred_ids)
+    frac = float(blurred_ids.numel()) / float(blurred.numel())
+    return flat.reshape(camera.height, camera.width, 3), frac
 
 
 def render_depth(scene: CompiledScene, camera: Camera) -> Tensor:

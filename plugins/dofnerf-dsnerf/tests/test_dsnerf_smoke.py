@@ -1,0 +1,66 @@
+"""End to end: ``dofnerf-train backbone=dsnerf profile=smoke data.sparse_points=groundtruth`` (subprocess)."""
+
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+BIN = Path(sys.executable).parent
+
+
+def train(args, tmp_path, timeout=120):
+    env = dict(os.environ, OMP_NUM_THREADS="1", DOFNERF_CACHE=str(tmp_path / "cache"))
+    cmd = [str(BIN / "dofnerf-train"), "backbone=dsnerf", "profile=smoke", f"output_root={tmp_path / 'runs'}",
+           "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1", "threads=1", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+
+
+def builtin_available() -> bool:
+    try:
+        from dofnerf.data.scenes import builtin_scene_path  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+@pytest.fixture
+def scene(tmp_path):
+    from dofnerf.testing.scene import write_plane_scene
+
+    return write_plane_scene(tmp_path / "scene")
+
+
+def _check_run(out, tmp_path):
+    assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
+    metrics_files = list((tmp_path / "runs").rglob("metrics.json"))
+    assert len(metrics_files) == 1
+    metrics = json.loads(metrics_files[0].read_text())
+    assert metrics["status"] == "finished" and math.isfinite(metrics["metrics"]["psnr"])
+    csv_files = sorted((metrics_files[0].parent / "logs").rglob("metrics.csv"))
+    assert csv_files, "no CSV log in the run folder"
+    rows = [row for path in csv_files for row in csv.DictReader(open(path))]
+    depth = [float(r["loss/depth"]) for r in rows if r.get("loss/depth")]
+    coarse = [float(r["loss/depth_coarse"]) for r in rows if r.get("loss/depth_coarse")]
+    assert len(depth) >= 6 and all(math.isfinite(v) and v > 0 for v in depth + coarse), (depth, coarse)
+
+
+def test_smoke_train_on_a_folder_scene(scene, tmp_path):
+    out = train(["data.kind=path", f"data.root={scene}", "data.sparse_points=groundtruth"], tmp_path)
+    _check_run(out, tmp_path)
+
+
+@pytest.mark.skipif(not builtin_available(), reason="the built-in scene generator (dofnerf.data.scenes) has not landed")
+def test_smoke_train_on_the_builtin_scene(tmp_path):
+    _check_run(train(["data.sparse_points=groundtruth"], tmp_path, timeout=300), tmp_path)
+
+
+def test_without_sparse_points_one_clear_error(scene, tmp_path):
+    out = train(["data.kind=path", f"data.root={scene}", "data.sparse_points=none"], tmp_path)
+    assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
+    assert "Traceback" not in out.stderr
+    assert "needs sparse depth" in out.stderr and "data.sparse_points=groundtruth" in out.stderr

@@ -1,0 +1,398 @@
+"""Tests of the fast grid backbone (dofnerf.backbones.grid)."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+
+import pytest
+import torch
+import yaml
+
+from dofnerf.api import Rays, RenderOutput, SceneInfo
+from dofnerf.backbones.grid import fitcheck
+from dofnerf.backbones.grid.field import (
+    TriPlaneField,
+    is_dyadic_resolution,
+    triplane_features,
+    triplane_features_reference,
+    upsample_plane,
+)
+from dofnerf.backbones.grid.model import DEFAULT_LRS, GridBackbone
+from dofnerf.backbones.grid.occupancy import OccupancyGrid, cell_indices, cell_indices_reference
+from dofnerf.backbones.grid.proposal import (
+    INTERLEVEL_EPS,
+    interlevel_loss,
+    outer_measure,
+    outer_measure_reference,
+)
+from dofnerf.errors import ConfigError
+
+BBOX = torch.tensor([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
+
+TINY = dict(
+    resolutions=[9, 17],
+    base_resolution=5,
+    upsample_steps=[5, 10],
+    num_features=4,
+    hidden=16,
+    geo_features=7,
+    dir_freqs=1,
+    num_proposal_samples=16,
+    num_samples=8,
+    proposal_resolution=9,
+    proposal_features=4,
+    proposal_hidden=8,
+    occupancy_resolution=8,
+    occupancy_update_every=4,
+    occupancy_warmup_steps=1000,
+)
+
+
+def scene_info(num_images: int = 4) -> SceneInfo:
+    return SceneInfo(ndc=True, near=0.0, far=1.0, ndc_near=1.0,
+                     scene_bbox=((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)), num_images=num_images)
+
+
+def tiny(**overrides) -> GridBackbone:
+    torch.manual_seed(0)
+    return GridBackbone(scene_info=scene_info(), **{**TINY, **overrides})
+
+
+def random_rays(n: int, dtype=torch.float32, seed: int = 1) -> Rays:
+    g = torch.Generator().manual_seed(seed)
+    origins = torch.empty(n, 3).uniform_(-0.5, 0.5, generator=g)
+    origins[:, 2] = -1.0
+    directions = torch.empty(n, 3).uniform_(-0.3, 0.3, generator=g)
+    directions[:, 2] = 2.0
+    viewdirs = torch.nn.functional.normalize(torch.randn(n, 3, generator=g), dim=-1)
+    return Rays(origins.to(dtype), directions.to(dtype), viewdirs.to(dtype), torch.zeros(n, dtype=dtype),
+                torch.ones(n, dtype=dtype), torch.zeros(n, dtype=torch.int64), ndc=True, ndc_near=1.0)
+
+
+def total_loss(model: GridBackbone, out: RenderOutput) -> torch.Tensor:
+    loss = (out.rgb - 0.5).square().mean() + out.disparity.mean() * 0.01
+    return loss + sum(model.extra_losses(out, {}, step=0).values())
+
+
+# -- pure pieces against their references ----------------------------------------------------------
+
+
+def test_triplane_features_match_reference_and_gradcheck():
+    g = torch.Generator().manual_seed(0)
+    planes = torch.randn(3, 3, 7, 7, generator=g, dtype=torch.float64)
+    coords = torch.rand(50, 3, generator=g, dtype=torch.float64) * 2.4 - 1.2  # some outside the box
+    assert torch.allclose(triplane_features(planes, coords), triplane_features_reference(planes, coords),
+                          atol=1e-12)
+    p = planes[:, :1, :4, :4].clone().requires_grad_(True)
+    c = torch.rand(5, 3, generator=g, dtype=torch.float64) * 1.8 - 0.9
+    assert torch.autograd.gradcheck(lambda q: triplane_features(q, c), (p,))
+
+
+def test_triplane_shape_errors():
+    with pytest.raises(ValueError, match="planes"):
+        triplane_features(torch.zeros(2, 1, 4, 4), torch.zeros(3, 3))
+    with pytest.raises(ValueError, match="coords"):
+        triplane_features(torch.zeros(3, 1, 4, 4), torch.zeros(3, 2))
+
+
+def test_dyadic_resolutions():
+    assert is_dyadic_resolution(129, 17) and is_dyadic_resolution(17, 17)
+    assert not is_dyadic_resolution(128, 17) and not is_dyadic_resolution(9, 17)
+    with pytest.raises(ValueError, match="resolution 20"):
+        TriPlaneField([20], 5, 2, BBOX)
+
+
+def test_upsample_plane_preserves_bilinear_function():
+    g = torch.Generator().manual_seed(0)
+    planes = torch.randn(3, 2, 5, 5, generator=g, dtype=torch.float64)
+    coords = torch.rand(200, 3, generator=g, dtype=torch.float64) * 2 - 1
+    up = upsample_plane(planes, 17)
+    assert up.shape == (3, 2, 17, 17)
+    assert torch.allclose(triplane_features(planes, coords), triplane_features(up, coords), atol=1e-12)
+
+
+def test_field_level_upsample_preserves_function_and_parameters():
+    field = TriPlaneField([17, 33], 5, 3, BBOX).double()
+    params = [p for p in field.parameters()]
+    shapes = [p.shape for p in params]
+    x = torch.rand(500, 3, dtype=torch.float64) * 2 - 1
+    before = field(x)
+    assert field.current_resolution(0) == 5 and field.current_resolution(1) == 5
+    for level in (1, 2, 3):
+        assert field.set_level(level)
+        assert torch.allclose(field(x), before, atol=1e-12)
+    assert field.current_resolution(0) == 17 and field.current_resolution(1) == 33
+    assert [p.shape for p in field.parameters()] == shapes
+    assert all(a is b for a, b in zip(params, field.parameters()))
+    assert not field.set_level(3)
+    with pytest.raises(ValueError, match="only grow"):
+        field.set_level(1)
+
+
+def test_outer_measure_matches_reference():
+    g = torch.Generator().manual_seed(0)
+    tq = torch.sort(torch.rand(6, 9, generator=g, dtype=torch.float64), dim=-1).values
+    ts = torch.sort(torch.rand(6, 12, generator=g, dtype=torch.float64), dim=-1).values
+    ts[:, 0], ts[:, -1] = 0.0, 1.0
+    ws = torch.rand(6, 11, generator=g, dtype=torch.float64)
+    assert torch.allclose(outer_measure(tq, ts, ws), outer_measure_reference(tq, ts, ws), atol=1e-12)
+    # shared edges: an interval touching another at one point does not overlap it
+    t = torch.tensor([[0.0, 0.25, 0.5, 0.75, 1.0]], dtype=torch.float64)
+    w = torch.tensor([[0.1, 0.2, 0.3, 0.4]], dtype=torch.float64)
+    assert torch.allclose(outer_measure(t, t, w), w)
+
+
+def test_interlevel_loss_cases():
+    t = torch.linspace(0, 1, 9, dtype=torch.float64).expand(3, 9).contiguous()
+    w = torch.rand(3, 8, dtype=torch.float64) * 0.1
+    assert float(interlevel_loss(t, w, t, w)) == pytest.approx(0.0, abs=1e-15)
+    w_prop = (0.5 * w).requires_grad_(True)
+    loss = interlevel_loss(t, w, t, w_prop)
+    assert float(loss.detach()) > 0
+    loss.backward()
+    assert torch.isfinite(w_prop.grad).all() and (w_prop.grad <= 0).all()
+    # INTERLEVEL_EPS: main weights exactly zero give a finite zero loss
+    zero = interlevel_loss(t, torch.zeros(3, 8, dtype=torch.float64), t, torch.zeros(3, 8, dtype=torch.float64))
+    assert torch.isfinite(zero) and float(zero) == 0.0 and INTERLEVEL_EPS > 0
+
+
+def test_cell_indices_match_reference():
+    g = torch.Generator().manual_seed(0)
+    pts = torch.rand(40, 3, generator=g) * 2.6 - 1.3  # outside points clamp to border cells
+    assert torch.equal(cell_indices(pts, BBOX, 6), cell_indices_reference(pts, BBOX, 6))
+
+
+def test_occupancy_update_marks_dense_half():
+    grid = OccupancyGrid(BBOX, resolution=8, ema_decay=0.9, alpha_threshold=0.01)
+    assert grid.occupied.all()  # before the first update everything counts as occupied
+    grid.update(lambda p: torch.where(p[:, 0] > 0, 100.0, 0.0))
+    centres = grid.cell_centres()
+    assert torch.equal(grid.occupied, centres[:, 0] > 0)
+    assert grid.query(torch.tensor([[0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]])).tolist() == [True, False]
+    # the EMA keeps a cell occupied for a while after its density drops
+    grid.update(lambda p: torch.zeros(p.shape[0]))
+    assert torch.equal(grid.occupied, centres[:, 0] > 0)
+
+
+def test_occupancy_mean_threshold_keeps_young_field():
+    grid = OccupancyGrid(BBOX, resolution=8, alpha_threshold=0.01)
+    # every density below the absolute threshold: the mean threshold keeps the denser cells
+    grid.update(lambda p: 1e-3 * (1.0 + p[:, 2]))
+    assert 0.3 < grid.occupied_fraction() < 0.7
+
+
+# -- the backbone --------------------------------------------------------------------------------
+
+
+def test_shapes_dtypes_and_stats():
+    model = tiny()
+    rays = random_rays(33)
+    for training in (True, False):
+        out = model(rays, training=training)
+        assert out.rgb.shape == (33, 3) and out.rgb.dtype == torch.float32
+        assert out.disparity.shape == (33,) and out.acc.shape == (33,)
+        assert ((out.rgb >= 0) & (out.rgb <= 1)).all()
+        assert ((out.acc >= 0) & (out.acc <= 1 + 1e-6)).all()
+        assert not [k for k in out.extras if k.endswith("_rgb")]
+        assert out.extras["weights"].shape == (33, 8)
+        assert out.extras["proposal_weights"].shape == (33, 16)
+        assert isinstance(out.stats["field_evals_per_ray"], float)
+        assert 0 < out.stats["field_evals_per_ray"] <= 8
+        assert out.stats["color_evals_per_ray"] <= out.stats["field_evals_per_ray"]
+    chunked = model.render_rays_chunked(rays, chunk=10)
+    assert torch.allclose(chunked.rgb, model(rays, training=False).rgb, atol=1e-6)
+
+
+def test_gradients_finite_and_reach_every_group():
+    model = tiny(upsample_steps=[])
+    out = model(random_rays(64), training=True)
+    losses = model.extra_losses(out, {}, step=0)
+    assert set(losses) == {"interlevel", "tv"}
+    total_loss(model, out).backward()
+    for name, params in model.param_groups().items():
+        grads = [p.grad for p in params if p.grad is not None]
+        assert grads, name
+        assert all(torch.isfinite(g).all() for g in grads)
+        assert any(g.abs().sum() > 0 for g in grads), name
+
+
+def test_empty_space_is_finite():
+    model = tiny()
+    with torch.no_grad():
+        model.decoder.density_net[2].bias[0] = -40.0  # density ~ 4e-18 everywhere
+    rays = random_rays(16)
+    out = model(rays, training=True)
+    assert torch.allclose(out.acc, torch.zeros(16), atol=1e-6)
+    assert torch.allclose(out.disparity, torch.zeros(16), atol=1e-6)  # t_far = 1: infinitely far
+    total_loss(model, out).backward()
+    assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
+    # every cell empty: the field is never evaluated, acc is exactly 0, gradients still finite
+    model.zero_grad()
+    model.occupancy.occupied.zero_()
+    out = model(rays, training=True)
+    assert out.stats["field_evals_per_ray"] == 0.0 and out.stats["proposal_evals_per_ray"] == 0.0
+    assert torch.equal(out.acc, torch.zeros(16)) and torch.isfinite(out.disparity).all()
+    total_loss(model, out).backward()
+    assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
+
+
+def test_eval_is_deterministic_training_is_not():
+    model = tiny()
+    rays = random_rays(20)
+    a, b = model(rays, training=False), model(rays, training=False)
+    assert torch.equal(a.rgb, b.rgb) and torch.equal(a.disparity, b.disparity)
+    c, d = model(rays, training=True), model(rays, training=True)
+    assert not torch.equal(c.rgb, d.rgb)
+
+
+def test_float64():
+    model = tiny().double()
+    out = model(random_rays(12, dtype=torch.float64), training=True)
+    assert out.rgb.dtype == torch.float64 and out.disparity.dtype == torch.float64
+    total_loss(model, out).backward()
+    assert all(p.grad.dtype == torch.float64 for p in model.parameters() if p.grad is not None)
+
+
+def test_model_upsample_preserves_render_and_optimizer_keeps_working():
+    model = tiny()
+    opt = torch.optim.Adam(model.parameters(), lr=1e-2)
+    rays = random_rays(24)
+    for step in range(5):  # a few steps at the coarsest level
+        model.on_train_step(step)
+        out = model(rays, training=True)
+        opt.zero_grad()
+        total_loss(model, out).backward()
+        opt.step()
+    before = model(rays, training=False)
+    model.on_train_step(5)  # level 1 -> 2 (upsample_steps=[5, 10]; no occupancy update yet)
+    assert int(model.field.level) == model.initial_level + 1
+    after = model(rays, training=False)
+    assert torch.allclose(before.rgb, after.rgb, atol=1e-5)
+    assert torch.allclose(before.disparity, after.disparity, atol=1e-5)
+    out = model(rays, training=True)
+    opt.zero_grad()
+    total_loss(model, out).backward()
+    opt.step()  # same parameter objects and shapes: the optimiser created at the start still works
+    assert torch.isfinite(model(rays, training=False).rgb).all()
+
+
+def _make_slab(field: TriPlaneField, density_net: torch.nn.Sequential) -> None:
+    """Set a field + two-layer head so that raw density = 20 * mean(feature) - 12, the feature being 1
+    in the slab |z| < 0.25 (NDC) and 0 elsewhere: density e^8 in the slab, e^-12 outside."""
+    with torch.no_grad():
+        for planes in field.planes:
+            z = torch.linspace(-1, 1, planes.shape[-1])
+            bump = (z.abs() < 0.25).float()
+            planes.fill_(1.0)
+            planes[1] *= bump[:, None]  # xz plane: height axis is z
+            planes[2] *= bump[:, None]  # yz plane
+        density_net[0].weight.fill_(1.0 / density_net[0].in_features)
+        density_net[0].bias.zero_()
+        density_net[2].weight.zero_()
+        density_net[2].bias.zero_()
+        density_net[2].weight[0].fill_(20.0 / density_net[2].in_features)
+        density_net[2].bias[0] = -12.0
+
+
+def _slab_model() -> GridBackbone:
+    """A tiny model (main field and proposal) with density only in the slab |z| < 0.25."""
+    model = tiny(upsample_steps=[], occupancy_resolution=16)
+    _make_slab(model.field, model.decoder.density_net)
+    _make_slab(model.proposal.field, model.proposal.head)
+    return model
+
+
+def test_occupancy_skipping_reduces_evaluations_without_changing_the_image():
+    model = _slab_model()
+    rays = random_rays(200)
+    model.use_occupancy = False
+    dense = model(rays, training=False)
+    model.use_occupancy = True
+    for _ in range(3):
+        model.occupancy.update(model.density)
+    assert 0.0 < model.occupancy.occupied_fraction() < 0.5
+    sparse = model(rays, training=False)
+    assert sparse.stats["proposal_evals_per_ray"] < 0.6 * dense.stats["proposal_evals_per_ray"]
+    assert sparse.stats["field_evals_per_ray"] < dense.stats["field_evals_per_ray"]
+    assert (dense.acc > 0.99).all() and (sparse.acc > 0.99).all()
+    assert (sparse.rgb - dense.rgb).abs().max() < 0.05
+    assert (sparse.disparity - dense.disparity).abs().mean() < 0.02
+
+
+def test_on_train_step_updates_occupancy_after_warmup():
+    model = _slab_model()
+    model.occupancy_warmup_steps = 8
+    model.on_train_step(4)
+    assert int(model.occupancy.num_updates) == 0
+    model.on_train_step(8)
+    model.on_train_step(9)  # not a multiple of occupancy_update_every
+    assert int(model.occupancy.num_updates) == 1
+    assert model.occupancy.occupied_fraction() < 0.5
+
+
+def test_param_groups_and_default_lrs():
+    model = tiny()
+    groups = model.param_groups()
+    assert set(groups) == set(model.default_lrs()) == set(DEFAULT_LRS)
+    ids = [id(p) for ps in groups.values() for p in ps]
+    assert len(ids) == len(set(ids)) == len(list(model.parameters()))
+
+
+@pytest.mark.parametrize(
+    "key,value",
+    [("resolutions", [10]), ("num_samples", 0), ("density_activation", "exp"),
+     ("occupancy_alpha_threshold", 1.5), ("upsample_steps", [1, 2, 3, 4]), ("tv_weight", -1.0)],
+)
+def test_config_errors_name_the_key(key, value):
+    with pytest.raises(ConfigError, match=f"backbone.{key}"):
+        tiny(**{key: value})
+
+
+def test_conf_matches_constructor():
+    conf = Path(fitcheck.__file__).parent / "conf" / "backbone" / "grid.yaml"
+    cfg = yaml.safe_load(conf.read_text())
+    assert cfg.pop("_target_") == "dofnerf.backbones.grid.model.GridBackbone"
+    model = GridBackbone(scene_info=scene_info(), **cfg)
+    assert isinstance(model, GridBackbone)
+
+
+def test_tiny_grid_overfits_a_few_rays_quickly():
+    torch.manual_seed(0)
+    scene = fitcheck.make_scene(height=12, width=16, grid=1)
+    model = GridBackbone(scene_info=scene_info(1), **{**TINY, "upsample_steps": [], "resolutions": [17, 33],
+                                                       "num_features": 8, "hidden": 32})
+    opt = fitcheck.make_optimizer(model, lr_scale=3.0)
+    start = time.perf_counter()
+    for step in range(400):
+        model.on_train_step(step)
+        out = model(scene.rays, training=True)
+        loss = (out.rgb - scene.rgb).square().mean() + sum(model.extra_losses(out, {}, step=step).values())
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    elapsed = time.perf_counter() - start
+    rendered = model(scene.rays, training=False).rgb
+    assert fitcheck.psnr(rendered, scene.rgb) > 25.0
+    assert elapsed < 10.0
+
+
+def test_fitcheck_scene_is_consistent():
+    scene = fitcheck.make_scene(height=6, width=8, grid=2)
+    assert scene.rgb.shape == (4 * 48, 3) and len(scene.rays) == 4 * 48
+    assert scene.rays.ndc and torch.isfinite(scene.rays.directions).all()
+    assert math.isfinite(fitcheck.psnr(scene.rgb, scene.rgb * 0.5))
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_matches_cpu():
+    model = tiny()
+    rays = random_rays(40)
+    cpu = model(rays, training=False)
+    gpu_model = tiny().cuda()
+    out = gpu_model(rays.to("cuda"), training=True)
+    total_loss(gpu_model, out).backward()
+    gpu = gpu_model(rays.to("cuda"), training=False)
+    assert torch.allclose(gpu.rgb.cpu(), cpu.rgb, atol=1e-4)
+    assert all(torch.isfinite(p.grad).all() for p in gpu_model.parameters() if p.grad is not None)

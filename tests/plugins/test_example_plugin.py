@@ -1,0 +1,47 @@
+"""The docs/plugins.md example plugin (plugins/dofnerf-example), installed by ``make test``: it is
+discovered, composes through Hydra with its own profile file, passes the contract kit and trains."""
+
+import importlib.metadata as md
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+try:
+    md.distribution("dofnerf-example")
+except md.PackageNotFoundError:
+    pytest.skip(
+        "dofnerf-example is not installed: pip install --no-deps -e plugins/dofnerf-example (make test does)",
+        allow_module_level=True,
+    )
+
+from dofnerf.config import compose, instantiate  # noqa: E402
+from dofnerf.testing import check_backbone  # noqa: E402
+
+
+def test_composes_with_its_profile_and_passes_the_contract():
+    cfg = compose(["backbone=example", "profile=smoke"])
+    assert cfg.backbone._target_ == "dofnerf_example.model.TinyFieldBackbone"
+    assert cfg.backbone.n_samples == 12 and cfg.backbone.width == 16  # backbone_profile/example_smoke.yaml
+    assert compose(["backbone=example", "profile=cpu"]).backbone.n_samples == 48  # no example_cpu.yaml: defaults
+    report = check_backbone(lambda si: instantiate(cfg.backbone, "backbone", scene_info=si), dof=True)
+    assert report["param_groups"] == {"field": 6, "background": 1}
+
+
+def test_trains_through_the_cli(tmp_path):
+    from dofnerf.testing.scene import write_plane_scene
+
+    scene = write_plane_scene(tmp_path / "scene")
+    env = dict(os.environ, OMP_NUM_THREADS="1")
+    out = subprocess.run(
+        [str(Path(sys.executable).parent / "dofnerf-train"), "backbone=example", "profile=smoke", "data.kind=path",
+         f"data.root={scene}", f"output_root={tmp_path / 'runs'}", "trainer.enable_progress_bar=false", "threads=1"],
+        capture_output=True, text=True, timeout=120, env=env,
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    metrics = json.loads(next((tmp_path / "runs").rglob("metrics.json")).read_text())
+    assert metrics["status"] == "finished"
+    assert "example" in json.dumps(metrics["identity"])

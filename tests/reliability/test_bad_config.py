@@ -1,0 +1,203 @@
+"""Bad input to ``dofnerf-train``: unknown options list the valid ones, invalid numbers stop before any
+work with a message naming the key, and a hypothesis fuzz of config values never escapes as anything
+but a ConfigError.
+
+Subprocess cases (the real CLI, ~5 s of start-up each) are kept to eight; every invalid number is also
+checked in-process (compose + train_run), where it costs milliseconds.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from omegaconf import OmegaConf
+
+from dofnerf.config import compose, validate_train_config
+from dofnerf.errors import USER_ERROR_EXIT_CODE, ConfigError
+from dofnerf.lit.run import train_run
+
+from tests.integration.conftest import smoke_overrides
+
+CLI_TIMEOUT_S = 300
+
+
+def _cli(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
+    env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
+    env["OMP_NUM_THREADS"] = "1"
+    return subprocess.run(
+        [sys.executable, "-m", "dofnerf.cli.train", *smoke_overrides(tmp_path), "threads=1",
+         "hydra/job_logging=disabled", *overrides],
+        capture_output=True, text=True, env=env, timeout=CLI_TIMEOUT_S, cwd=tmp_path,
+    )
+
+
+def _no_work_done(root: Path) -> None:
+    """Nothing trained: no checkpoint, no metrics, no logs anywhere under the output root."""
+    assert not list(root.rglob("*.ckpt")), list(root.rglob("*.ckpt"))
+    assert not list(root.rglob("metrics.json"))
+    assert not list(root.rglob("metrics.csv"))
+
+
+# ---------------------------------------------------------------------------------------------------
+# unknown options (subprocess: what a user sees)
+
+UNKNOWN_OPTIONS = [
+    # (override, exit code, the valid names the message must list)
+    ("backbone=nope", 1, ["nerf", "grid"]),
+    ("lens=nope", 1, ["aperture_only", "focus_only", "learn_both"]),
+    ("profile=nope", 1, ["cpu", "paper", "smoke"]),
+    ("data.scene=nope", USER_ERROR_EXIT_CODE, ["cards", "floor", "deep", "highlights", "flat", "hard"]),
+]
+
+
+@pytest.mark.parametrize("override,code,valid", UNKNOWN_OPTIONS, ids=[o for o, _, _ in UNKNOWN_OPTIONS])
+def test_unknown_option_lists_the_valid_ones(tmp_path, override, code, valid):
+    proc = _cli(tmp_path / "runs", override)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == code, text[-2000:]
+    assert "Traceback" not in text
+    assert "nope" in text
+    for name in valid:
+        assert name in text, (name, text[-2000:])
+    _no_work_done(tmp_path / "runs")
+
+
+# ---------------------------------------------------------------------------------------------------
+# invalid numbers
+
+INVALID_NUMBERS = [
+    # (override, the key the message must name)
+    ("train.lr=-0.001", "train.lr"),
+    ("train.patch_size=1000", "train.patch_size"),  # larger than the 32 x 24 smoke images
+    ("data.holdout=0", "data.holdout"),
+    ("backbone.n_coarse=0", "backbone.n_coarse"),
+    ("train.steps=0", "train.steps"),
+    ("train.pretrain_steps=50", "train.pretrain_steps"),  # > train.steps = 12
+    ("method.gamma=0", "method.gamma"),
+    ("lens.lr=-1", "lens.lr"),
+]
+#: The subset also run through the real CLI (one per place the check lives: config validation, the
+#: scene-size check after loading, the backbone's own constructor check, the DoF method's keys).
+CLI_INVALID = {"train.lr=-0.001", "train.patch_size=1000", "backbone.n_coarse=0", "lens.lr=-1"}
+
+
+@pytest.mark.parametrize("override,key", INVALID_NUMBERS, ids=[o for o, _ in INVALID_NUMBERS])
+def test_invalid_number_stops_before_any_work_in_process(tmp_path, override, key):
+    cfg = compose(smoke_overrides(tmp_path, override))
+    with pytest.raises(ConfigError) as info:
+        train_run(cfg)
+    message = str(info.value)
+    assert key in message and "\n" not in message, message
+    _no_work_done(tmp_path)
+
+
+@pytest.mark.parametrize("override,key", [c for c in INVALID_NUMBERS if c[0] in CLI_INVALID],
+                         ids=[o for o, _ in INVALID_NUMBERS if o in CLI_INVALID])
+def test_invalid_number_cli_exits_2_naming_the_key(tmp_path, override, key):
+    proc = _cli(tmp_path / "runs", override)
+    assert proc.returncode == USER_ERROR_EXIT_CODE, (proc.stdout + proc.stderr)[-2000:]
+    errors = [line for line in proc.stderr.splitlines() if line.startswith("error: ")]
+    assert len(errors) == 1 and key in errors[0], proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    _no_work_done(tmp_path / "runs")
+
+
+# ---------------------------------------------------------------------------------------------------
+# fuzz: validate_train_config either passes or raises ConfigError, never anything else
+
+#: The numeric keys that validate_train_config checks, with what it accepts: ("int", allow_zero) or
+#: ("float", allow_zero, allow_none).
+NUMERIC_KEYS = {
+    "train.steps": ("int", False),
+    "train.pretrain_steps": ("int", True),
+    "train.batch_rays": ("int", False),
+    "train.sparse_batch_rays": ("int", False),
+    "train.patch_size": ("int", False),
+    "train.anchor_stride": ("int", False),
+    "train.lr_decay_steps": ("int", False),
+    "eval.chunk_rays": ("int", False),
+    "eval.curve_every": ("int", False),
+    "eval.curve_views": ("int", True),
+    "checkpoint.every_steps": ("int", False),
+    "data.holdout": ("int", False),
+    "data.factor": ("int", False),
+    "data.width": ("int", False),
+    "data.height": ("int", False),
+    "data.num_views": ("int", False),
+    "train.lr": ("float", False, False),
+    "train.joint_lr": ("float", False, True),
+    "train.lr_decay_factor": ("float", False, False),
+    "train.grad_clip": ("float", False, True),
+    "method.gamma": ("float", False, False),
+    "method.in_focus_radius_px": ("float", True, False),
+    "lens.lr": ("float", False, False),
+    "lens.init_K": ("float", True, False),
+    "lens.init_focus_disparity": ("float", False, False),
+}
+
+VALUES = st.one_of(
+    st.none(),
+    st.booleans(),
+    st.integers(min_value=-(10**6), max_value=10**6),
+    st.integers(min_value=10**300, max_value=10**400),  # beyond float range: float() overflows
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.text(alphabet=st.characters(blacklist_characters="${}\\"), max_size=12),
+    st.sampled_from(["1e-3", "nan", "inf", "-1", "0", "1e400", "???", "${train.lr}", "null", "[1, 2]"]),
+)
+
+
+def _must_reject(key: str, value) -> bool:
+    """Values that no numeric key can accept (an independent oracle, looser than the validator)."""
+    spec = NUMERIC_KEYS[key]
+    if isinstance(value, str) and value.startswith("${"):
+        return False  # an interpolation: its target decides
+    if value == "???":
+        value = None  # OmegaConf's missing value reads as None
+    if value is None:
+        return not (spec[0] == "float" and spec[2])
+    if isinstance(value, bool):
+        return spec[0] == "int"
+    if isinstance(value, (int, float)):
+        if isinstance(value, float) and (math.isnan(value) or math.isinf(value)):
+            return True
+        if value < 0 or (value == 0 and not spec[1]):
+            return True
+        return spec[0] == "int" and not isinstance(value, int)
+    if isinstance(value, str):
+        try:
+            number = float(value)
+        except ValueError:
+            return True
+        return spec[0] == "int" or not math.isfinite(number) or number < 0
+    return True
+
+
+@pytest.fixture(scope="module")
+def base_cfg(tmp_path_factory):
+    return compose(smoke_overrides(tmp_path_factory.mktemp("fuzz")))
+
+
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(st.lists(st.tuples(st.sampled_from(sorted(NUMERIC_KEYS)), VALUES), min_size=1, max_size=3))
+def test_fuzzed_values_pass_or_raise_config_error(base_cfg, pairs):
+    cfg = copy.deepcopy(base_cfg)
+    for key, value in pairs:
+        OmegaConf.update(cfg, key, value, force_add=True)
+    try:
+        validate_train_config(cfg)
+    except ConfigError as exc:
+        message = str(exc)
+        assert message and "\n" not in message
+        return
+    # passed: then no drawn value may be one that no key could accept (last write wins per key)
+    final = dict(pairs)
+    for key, value in final.items():
+        assert not _must_reject(key, value), (key, value)
