@@ -106,8 +106,13 @@ def config_hash(cfg: DictConfig) -> str:
 
 
 def _get(cfg: DictConfig, key: str) -> Any:
-    value = OmegaConf.select(cfg, key, throw_on_missing=False)
-    return value
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        return OmegaConf.select(cfg, key, throw_on_missing=False)
+    except OmegaConfBaseException as exc:  # a bad interpolation: ${nope}, a self-reference, ${oc.env:UNSET}
+        first = (str(exc).splitlines() or [type(exc).__name__])[0]
+        raise ConfigError(f"{key}: cannot resolve its value ({first})") from None
 
 
 def require_positive_int(cfg: DictConfig, key: str, *, allow_zero: bool = False) -> int:
@@ -127,6 +132,8 @@ def require_positive_float(cfg: DictConfig, key: str, *, allow_zero: bool = Fals
         number = float(value)
     except (TypeError, ValueError):
         raise ConfigError(f"{key}={value!r}: expected a number") from None
+    except OverflowError:  # an integer beyond float range (e.g. 10**400 typed on the command line)
+        raise ConfigError(f"{key}={value!r}: expected a finite number") from None
     if not math.isfinite(number) or number < 0 or (number == 0 and not allow_zero):
         bound = "a non-negative" if allow_zero else "a positive"
         raise ConfigError(f"{key}={value!r}: expected {bound} finite number")

@@ -358,13 +358,13 @@ def test_conf_matches_constructor():
     assert isinstance(model, GridBackbone)
 
 
-def test_tiny_grid_overfits_a_few_rays_quickly():
+def test_tiny_grid_overfits_a_few_rays_in_400_steps():
+    """Speed is measured by the benchmarks (docs/benchmarks.md), not asserted here."""
     torch.manual_seed(0)
     scene = fitcheck.make_scene(height=12, width=16, grid=1)
     model = GridBackbone(scene_info=scene_info(1), **{**TINY, "upsample_steps": [], "resolutions": [17, 33],
                                                        "num_features": 8, "hidden": 32})
     opt = fitcheck.make_optimizer(model, lr_scale=3.0)
-    start = time.perf_counter()
     for step in range(400):
         model.on_train_step(step)
         out = model(scene.rays, training=True)
@@ -372,10 +372,8 @@ def test_tiny_grid_overfits_a_few_rays_quickly():
         opt.zero_grad()
         loss.backward()
         opt.step()
-    elapsed = time.perf_counter() - start
     rendered = model(scene.rays, training=False).rgb
     assert fitcheck.psnr(rendered, scene.rgb) > 25.0
-    assert elapsed < 10.0
 
 
 def test_fitcheck_scene_is_consistent():

@@ -159,3 +159,14 @@ def test_bad_config_values_stop_before_work(tmp_path):
         assert proc.returncode == 2, (override, proc.stderr[-2000:])
         assert key in proc.stderr and "Traceback" not in proc.stderr
     assert not list(tmp_path.rglob("metrics.json"))
+
+
+def test_main_job_prints_the_comparison_table(tmp_path):
+    """`make run`'s job, at smoke size: both methods train and the table names both with their renders."""
+    proc = _cli("dofnerf.cli.main_job", *smoke_overrides(tmp_path), cwd=tmp_path)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = proc.stdout
+    assert "DoF-NeRF vs NeRF, all-in-focus test views" in out
+    lines = [line for line in out.splitlines() if line.startswith(("nerf ", "dof "))]
+    assert len(lines) == 2 and all("renders" in line for line in lines)
+    assert "DoF-NeRF gain:" in out

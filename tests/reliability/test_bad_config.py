@@ -29,13 +29,13 @@ from tests.integration.conftest import smoke_overrides
 CLI_TIMEOUT_S = 300
 
 
-def _cli(tmp_path: Path, *overrides: str) -> subprocess.CompletedProcess:
+def _cli(out_root: Path, *overrides: str) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
     env["OMP_NUM_THREADS"] = "1"
     return subprocess.run(
-        [sys.executable, "-m", "dofnerf.cli.train", *smoke_overrides(tmp_path), "threads=1",
+        [sys.executable, "-m", "dofnerf.cli.train", *smoke_overrides(out_root), "threads=1",
          "hydra/job_logging=disabled", *overrides],
-        capture_output=True, text=True, env=env, timeout=CLI_TIMEOUT_S, cwd=tmp_path,
+        capture_output=True, text=True, env=env, timeout=CLI_TIMEOUT_S, cwd=out_root.parent,
     )
 
 
@@ -150,7 +150,8 @@ VALUES = st.one_of(
     st.integers(min_value=10**300, max_value=10**400),  # beyond float range: float() overflows
     st.floats(allow_nan=True, allow_infinity=True),
     st.text(alphabet=st.characters(blacklist_characters="${}\\"), max_size=12),
-    st.sampled_from(["1e-3", "nan", "inf", "-1", "0", "1e400", "???", "${train.lr}", "null", "[1, 2]"]),
+    st.sampled_from(["1e-3", "nan", "inf", "-1", "0", "1e400", "???", "null", "[1, 2]",
+                     "${train.lr}", "${train.steps}", "${nope}", "${oc.env:DOFNERF_SURELY_UNSET}"]),
 )
 
 

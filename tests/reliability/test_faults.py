@@ -66,6 +66,22 @@ def _last_step(run_root: Path) -> int:
     return max(steps, default=0)
 
 
+def _assert_bit_equal(a, b, where: str) -> None:
+    """Nested dicts / lists of tensors and numbers are identical (tensors bit for bit)."""
+    if isinstance(a, torch.Tensor):
+        assert isinstance(b, torch.Tensor) and torch.equal(a, b), where
+    elif isinstance(a, dict):
+        assert isinstance(b, dict) and a.keys() == b.keys(), where
+        for k in a:
+            _assert_bit_equal(a[k], b[k], f"{where}.{k}")
+    elif isinstance(a, (list, tuple)):
+        assert isinstance(b, (list, tuple)) and len(a) == len(b), where
+        for i, (x, y) in enumerate(zip(a, b)):
+            _assert_bit_equal(x, y, f"{where}[{i}]")
+    else:
+        assert a == b, where
+
+
 @pytest.mark.slow
 def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
     env = dict(os.environ)
@@ -76,6 +92,7 @@ def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
 
     rng = __import__("random").Random(0)
     kills = 0
+    early_copy = None
     for target in sorted(rng.sample(range(6, 36), 3)):
         proc = subprocess.Popen(_train_cmd(kill_root), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
         deadline = time.time() + 300
@@ -86,6 +103,11 @@ def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
             proc.wait()
             kills += 1
         lost = _last_step(kill_root)
+        if early_copy is None and kills:
+            early_copy = tmp_path / "after-first-kill.ckpt"
+            early_copy.write_bytes(next(kill_root.rglob("last.ckpt")).read_bytes())
+        print(f"[reliability] SIGKILL (target step {target}) within 50 ms of the checkpoint at step {lost}: "
+              f"the rerun resumes from step {lost} (checkpoint every 5 steps)")
         assert target - lost < 5 + 5  # at most one checkpoint interval (plus polling slack) is lost
     assert kills >= 2
     final = subprocess.run(_train_cmd(kill_root), capture_output=True, text=True, env=env, timeout=600)
@@ -94,6 +116,22 @@ def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
     assert metrics["steps"] == ref_metrics["steps"] == 40
     assert metrics["metrics"]["psnr"] == pytest.approx(ref_metrics["metrics"]["psnr"], abs=1e-9)
     assert metrics["metrics"]["ssim"] == pytest.approx(ref_metrics["metrics"]["ssim"], abs=1e-9)
+    # PSNR alone can be blind (a smoke-size field whose fine network starts dead renders black whatever
+    # the training did), so compare every trained weight, the lens and the optimiser step too: bit-equal.
+    ref_state = torch.load(next(ref_root.rglob("last.ckpt")), map_location="cpu", weights_only=False)
+    kill_state = torch.load(next(kill_root.rglob("last.ckpt")), map_location="cpu", weights_only=False)
+    assert ref_state["global_step"] == kill_state["global_step"]
+    assert ref_state["state_dict"].keys() == kill_state["state_dict"].keys()
+    for name, value in ref_state["state_dict"].items():
+        assert torch.equal(value, kill_state["state_dict"][name]), name
+    _assert_bit_equal(ref_state["optimizer_states"], kill_state["optimizer_states"], "optimizer_states")
+    early_state = torch.load(early_copy, map_location="cpu", weights_only=False)
+    changed = sum(not torch.equal(v, ref_state["state_dict"][k]) for k, v in early_state["state_dict"].items())
+    assert changed > 0  # the weights moved after the first kill: the comparison is not vacuous
+    print(f"[reliability] resumed weights bit-equal to uninterrupted ({len(ref_state['state_dict'])} tensors, "
+          f"{changed} of them changed after the first kill at step {early_state['global_step']})")
+    print(f"[reliability] {kills} kills survived; resumed PSNR {metrics['metrics']['psnr']!r} vs uninterrupted "
+          f"{ref_metrics['metrics']['psnr']!r} (difference {metrics['metrics']['psnr'] - ref_metrics['metrics']['psnr']:.3g})")
 
 
 def test_corrupt_checkpoint_gets_a_clear_message(tmp_path):

@@ -26,9 +26,11 @@ def _fmt(value, digits: int) -> str:
 
 def run(extra: list[str]) -> int:
     started = time.perf_counter()
+    if not any(e.startswith("profile=") for e in extra):
+        extra = ["profile=cpu", *extra]
     rows = []
     for method in METHODS:
-        cmd = [sys.executable, "-m", "dofnerf.cli.train", f"method={method}", "profile=cpu", *extra]
+        cmd = [sys.executable, "-m", "dofnerf.cli.train", f"method={method}", *extra]
         print(f"\n=== {method}: {' '.join(cmd[1:])}", flush=True)
         proc = subprocess.run(cmd + ["hydra/job_logging=disabled"], text=True, capture_output=False)
         if proc.returncode != 0:
@@ -42,7 +44,7 @@ def run(extra: list[str]) -> int:
     print(f"{'method':<10} {'PSNR':>8} {'SSIM':>7} {'LPIPS':>7} {'train s':>8}  renders")
     results = {}
     for method in METHODS:
-        cfg = compose([f"method={method}", "profile=cpu", *extra])
+        cfg = compose([f"method={method}", *extra])
         run_dir = Path(cfg.hydra.run.dir)
         metrics = json.loads((run_dir / METRICS_FILE).read_text())
         results[method] = metrics

@@ -14,8 +14,8 @@ width: 128
 height: 96
 views: 24
 seed: 0
-lens_samples: null    # rays per out-of-focus pixel; null = the scene's default (256; hard 1024)
-aa_samples: 64        # rays per pixel of the all-in-focus images
+lens_samples: null    # rays per out-of-focus pixel; null = the scene's default (256; highlights 400, hard 1024)
+aa_samples: null      # rays per pixel of the all-in-focus images; null = the scene's (64; hard 256)
 factor: null          # also write images_<factor>/ (box-averaged)
 overwrite: false      # replace the generated files in a non-empty out (other files are kept)
 protocol: thinlens    # thinlens (exact Monte-Carlo) | synthetic (f4 images from f11 + depth, BokehMe-style)

@@ -64,6 +64,7 @@ class SceneSpec:
         focus_obj, focus_bak: focus distances of ``f4_obj`` and ``f4_bak``.
         baseline: (x, y) extent of the camera grid.
         lens_samples: default rays per out-of-focus pixel.
+        aa_samples: default rays per pixel of the all-in-focus images.
         background: linear radiance where no surface is hit.
     """
 
@@ -75,6 +76,7 @@ class SceneSpec:
     focus_bak: float
     baseline: tuple[float, float] = (0.4, 0.3)
     lens_samples: int = 256
+    aa_samples: int = 64
     background: Vec3 = (0.0, 0.0, 0.0)
     extras: dict = field(default_factory=dict, compare=False)
 
@@ -160,6 +162,7 @@ def _highlights() -> SceneSpec:
         aperture_diameter=aperture_for_k(14.0),
         focus_obj=2.5,
         focus_bak=7.0,
+        lens_samples=400,
     )
 
 
@@ -201,6 +204,7 @@ def _hard() -> SceneSpec:
         focus_obj=1.5,
         focus_bak=10.0,
         lens_samples=1024,
+        aa_samples=256,
     )
 
 

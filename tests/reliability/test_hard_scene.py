@@ -1,0 +1,72 @@
+"""Training on the built-in ``hard`` scene (black void, tiny 20x-white lights, very strong blur) through
+both phases at profile=smoke size, without a single non-finite value.
+
+The watchdog is on (the default), so a NaN or inf in the loss or in any gradient at any step raises
+NonFiniteError and fails the test; on top of that the run must finish with finite metrics and finite
+learned lens values. Variants: the default method (gamma 2, physical units, data-driven lens init), the
+render helpers' gamma 4 with the released trainer's legacy units, a constant lens init with a large
+aperture so that the scatter runs with radii of several pixels at every joint step, and two with a
+softplus density so that the whole field is alive and learning (see VARIANTS).
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+
+from dofnerf.config import compose
+from dofnerf.lit.run import train_run
+
+from tests.integration.conftest import smoke_overrides
+
+VARIANTS = {
+    "default": [],
+    "gamma4-legacy": ["method.gamma=4", "method.units=legacy"],
+    # K = 8 px per unit disparity from the first joint step: |S| up to ~4 px on 8 x 8 patches
+    "strong-blur": ["lens.init=constant", "lens.init_K=8", "lens.init_focus_disparity=0.9"],
+    # With the smoke profile's relu density, this seed's fine network starts dead (raw density < 0 at
+    # every sample: no gradient ever reaches it, its output stays black and the curve flat), so the
+    # variants above prove finiteness of a partly frozen field. softplus keeps every sample alive:
+    # here the field demonstrably learns (the curve moves) while the scatter runs.
+    "live-field": ["backbone.density_activation=softplus"],
+    "live-field-gamma4-legacy": ["backbone.density_activation=softplus", "method.gamma=4", "method.units=legacy"],
+}
+LIVE = {"live-field", "live-field-gamma4-legacy"}
+
+
+def _finite(x) -> bool:
+    return isinstance(x, (int, float)) and math.isfinite(x)
+
+
+@pytest.mark.parametrize("variant", list(VARIANTS))
+def test_hard_scene_trains_through_both_phases(tmp_path, variant):
+    cfg = compose(smoke_overrides(tmp_path, "data.scene=hard", "threads=1", *VARIANTS[variant]))
+    assert cfg.watchdog.enabled  # a non-finite value would raise NonFiniteError
+    metrics = train_run(cfg)
+    assert metrics["status"] == "finished"
+    assert metrics["steps"] == int(cfg.train.steps) and int(cfg.train.pretrain_steps) < int(cfg.train.steps)
+    assert metrics["identity"]["scene"] == "hard"
+    m = metrics["metrics"]
+    assert _finite(m["psnr"]) and _finite(m["ssim"])
+    assert metrics["views"] and all(_finite(v["psnr"]) and _finite(v["ssim"]) for v in metrics["views"])
+    assert all(_finite(p["psnr"]) for p in metrics["curve"])
+    lens = metrics["lens"]
+    assert lens is not None
+    for row in lens["per_image"]:
+        assert _finite(row["K"]) and row["K"] >= 0 and _finite(row["focus_disparity"]) and row["focus_disparity"] > 0
+    summary = lens["summary"]
+    joint_steps = int(cfg.train.steps) - int(cfg.train.pretrain_steps)
+    assert summary["scatter_steps"] + summary["scatter_skipped_in_focus"] == joint_steps
+    if variant == "strong-blur":
+        assert summary["scatter_steps"] == joint_steps  # the scatter ran at every joint step
+    if variant in LIVE:
+        assert summary["scatter_steps"] >= 1
+        curve = [p["psnr"] for p in metrics["curve"]]
+        assert len(set(curve)) > 1, curve  # the field changed between curve points: it trained
+    print(f"[reliability] hard scene {variant}: PSNR {m['psnr']:.3f} SSIM {m['ssim']:.4f}, "
+          f"scatter ran {summary['scatter_steps']} / skipped {summary['scatter_skipped_in_focus']} joint steps, "
+          f"K {[round(r['K'], 3) for r in lens['per_image']]}")
+    run_dir = Path(metrics["identity"]["run_dir"])
+    assert not list(run_dir.rglob("debug-nonfinite-*.ckpt"))
