@@ -307,13 +307,13 @@ def test_optimiser_pushes_lens_to_zero_then_recovers():
         return losses, skipped
 
     _, skipped = run(sharp, 300, prior=1e-3)
-    K_pushed, focus_pushed = float(lens.K(IMAGE)), float(lens.focus_disparity(IMAGE))
+    K_pushed, focus_pushed = float(lens.K(IMAGE).detach()), float(lens.focus_disparity(IMAGE).detach())
     assert 0 < K_pushed < 0.05 and 0 < focus_pushed < 0.5 and skipped > 100
     with torch.no_grad():
         target = head({"rgb": sharp}, disparity, torch.tensor([20.0]), torch.tensor([0.3]))[0]["rgb"]
     losses, _ = run(target, 300, prior=0.0)
     assert losses[-1] < 0.2 * losses[0]  # measured 7.7x: (K, focus) = (10.7, 0+) also explains the blur
-    assert float(lens.K(IMAGE)) > 100 * K_pushed
+    assert float(lens.K(IMAGE).detach()) > 100 * K_pushed
 
 
 # ---------------------------------------------------------------------------------------------------
