@@ -39,6 +39,8 @@ def test_smoke_run_through_both_phases_writes_metrics(tmp_path):
     assert metrics["status"] == "finished"
     assert REQUIRED_METRIC_KEYS <= set(metrics)
     assert metrics["steps"] == 12
+    # the field really trains (a dead field would leave the curve flat)
+    assert metrics["curve"][-1]["psnr"] != metrics["curve"][0]["psnr"]
     identity = metrics["identity"]
     assert identity["method"] == "dof" and identity["backbone"] == "nerf" and identity["scene"] == "cards"
     assert identity["learn_aperture"] is True and identity["learn_focus"] is True

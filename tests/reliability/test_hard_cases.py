@@ -96,6 +96,8 @@ def render_path(model, rays, *, lens=None, K=20.0, focus=0.5, target=None, gamma
     params = [p for p in model.parameters()] + ([] if lens is None else list(lens.parameters()))
     leaves = [t for t in (lens_values or ()) if t.requires_grad]
     loss.backward()
+    out.rgb, out.disparity, out.acc = out.rgb.detach(), out.disparity.detach(), out.acc.detach()
+    out.extras = {k: v.detach() for k, v in out.extras.items()}
     colours = {k: v.detach() for k, v in colours.items()}
     blurred = {k: v.detach() for k, v in blurred.items()}
     return dict(out=out, colours=colours, blurred=blurred, radius=radius.detach(), ran=ran, loss=loss.detach(),
