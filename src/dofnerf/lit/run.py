@@ -15,7 +15,6 @@ from __future__ import annotations
 import os
 import resource
 import subprocess
-import sys
 import time
 from pathlib import Path
 from typing import Any, Optional
@@ -267,7 +266,6 @@ def lens_report(module, scene) -> Optional[dict]:
     """Learned K and focus per training image in dataset units, with errors against ground truth."""
     if module.lens is None:
         return None
-    from dofnerf.dof.head import lens_disparity
 
     K = module.lens.K().detach().cpu()
     focus = module.lens.focus_disparity().detach().cpu()

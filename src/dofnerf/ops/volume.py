@@ -225,3 +225,17 @@ def metric_disparity(depth_z: Tensor, min_depth: float = METRIC_MIN_DEPTH) -> Te
     if not min_depth > 0:
         raise ValueError(f"min_depth must be positive, got {min_depth}")
     return 1.0 / depth_z.clamp(min=min_depth)
+
+
+def ray_disparity(t_hit: Tensor, *, ndc: bool, ndc_near: float = 1.0) -> Tensor:
+    """Inverse depth (N,) of the expected termination ``t_hit`` (N,) of a ray batch.
+
+    NDC rays: ``(1 - t) / ndc_near`` (exact). Metric rays: the z-depth is t itself, because
+    ``dofnerf.data.rays`` builds directions whose camera-space z component is -1 (NeRF's get_rays
+    convention: ``d = R (x, y, -1)``), so ``o + t d`` lies t in front of the camera along its viewing
+    axis, for any camera orientation. (A data source with unit directions would need ``t * (d . axis)``;
+    the camera axis is not part of :class:`dofnerf.api.Rays`.)
+    """
+    if ndc:
+        return ndc_disparity(t_hit, ndc_near)
+    return metric_disparity(t_hit)

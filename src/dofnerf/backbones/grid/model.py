@@ -37,8 +37,7 @@ from dofnerf.ops.volume import (
     alpha_from_density,
     composite,
     expected_t,
-    metric_disparity,
-    ndc_disparity,
+    ray_disparity,
     sample_deltas,
     weights_from_alpha,
 )
@@ -280,10 +279,7 @@ class GridBackbone(Backbone):
         rgb = composite(values, weights)
         acc = accumulation(weights)
         t_hit = expected_t(weights, mid_main, rays.far)
-        if rays.ndc:
-            disparity = ndc_disparity(t_hit, rays.ndc_near)
-        else:
-            disparity = metric_disparity(t_hit * d[:, 2].abs())
+        disparity = ray_disparity(t_hit, ndc=rays.ndc, ndc_near=rays.ndc_near)
         denom = float(max(n, 1))
         stats = {
             "field_evals_per_ray": float(idx.numel()) / denom,

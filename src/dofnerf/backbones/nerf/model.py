@@ -43,8 +43,7 @@ from dofnerf.ops.volume import (
     alpha_from_density,
     composite,
     expected_t,
-    metric_disparity,
-    ndc_disparity,
+    ray_disparity,
     sample_deltas,
     weights_from_alpha,
 )
@@ -249,17 +248,8 @@ class NeRFBackbone(Backbone):
 
     @staticmethod
     def _disparity(rays: Rays, t_hit: Tensor) -> Tensor:
-        """Inverse depth of the expected termination t (N,).
-
-        NDC rays: ``(1 - t) / ndc_near`` (exact). Metric rays: the z-depth is t itself, because
-        ``dofnerf.data.rays`` builds directions whose camera-space z component is -1 (NeRF's
-        get_rays convention: ``d = R (x, y, -1)``), so ``o + t d`` lies t in front of the camera
-        along its viewing axis, for any camera orientation. (A data source with unit directions
-        would need ``t * (d . axis)``; the camera axis is not part of :class:`Rays`.)
-        """
-        if rays.ndc:
-            return ndc_disparity(t_hit, rays.ndc_near)
-        return metric_disparity(t_hit)
+        """Inverse depth of the expected termination t (N,): :func:`dofnerf.ops.volume.ray_disparity`."""
+        return ray_disparity(t_hit, ndc=rays.ndc, ndc_near=rays.ndc_near)
 
 
 def _check_config(**cfg) -> None:
