@@ -81,3 +81,10 @@ def test_candidate_grid_on_a_flat_patch_is_finite():
     K, focus = candidate_grid(torch.full((2, 8, 8), 0.4), 8)
     assert torch.isfinite(K).all() and torch.isfinite(focus).all()
     assert float(K.max()) == pytest.approx(0.25 * 8 / MIN_DISPARITY_RANGE)
+
+
+def test_focus_candidates_at_infinity_are_clamped_positive():
+    from dofnerf.dof.init import MIN_FOCUS_DISPARITY_CANDIDATE
+
+    _, focus = candidate_grid(torch.zeros(2, 8, 8), 8)
+    assert float(focus.min()) == pytest.approx(MIN_FOCUS_DISPARITY_CANDIDATE)

@@ -51,3 +51,34 @@ def test_lpips_loads_weights_from_the_hub_cache(tmp_path, monkeypatch):
     assert same == pytest.approx(0.0, abs=1e-6)
     assert different > same
     assert lpips_weights_path("vgg").name.startswith("vgg16")
+
+
+def test_progress_psnr_of_a_perfect_batch_is_capped():
+    from dofnerf.lit.module import batch_psnr
+
+    assert batch_psnr(0.0) == pytest.approx(100.0)
+    assert batch_psnr(0.01) == pytest.approx(20.0)
+
+
+def test_preview_of_a_flat_disparity_map_is_finite():
+    import numpy as np
+
+    from dofnerf.lit.callbacks import disparity_to_rgb
+
+    assert np.isfinite(disparity_to_rgb(torch.full((4, 5), 0.3))).all()
+
+
+def test_spiral_focus_depth_with_a_zero_near_bound_is_finite():
+    from dofnerf.cli.render import SPIRAL_MIN_BOUND, spiral_focus_depth
+
+    assert math.isfinite(spiral_focus_depth(0.0, 10.0))
+    assert spiral_focus_depth(0.0, 10.0) == pytest.approx(2 / (1 / SPIRAL_MIN_BOUND + 0.1))
+
+
+def test_spiral_of_cameras_on_one_point_still_moves():
+    from dofnerf.ops.camera_paths import spiral_path
+
+    poses = torch.eye(3, 4, dtype=torch.float64)[None].repeat(4, 1, 1)
+    path = spiral_path(poses, focus_depth=2.0, frames=6)
+    assert torch.isfinite(path).all()
+    assert float((path[:, :, 3] - path[0, :, 3]).norm(dim=-1).max()) > 0

@@ -26,6 +26,17 @@ from omegaconf import DictConfig
 from dofnerf.cli._common import prepare_hydra, user_errors_exit
 from dofnerf.errors import ConfigError
 
+#: Smallest scene bound (working units) used for the spiral's look-at depth: guards 1 / near for a
+#: scene whose near bound is 0.
+SPIRAL_MIN_BOUND = 1e-3
+#: Smallest disparity range the default focus-sweep aperture is scaled by: guards a flat view.
+SWEEP_MIN_DISPARITY_RANGE = 1e-3
+
+
+def spiral_focus_depth(near: float, far: float) -> float:
+    """Look-at depth of the spiral path: the harmonic mean of the scene bounds (LLFF's choice)."""
+    return 2.0 / (1.0 / max(near, SPIRAL_MIN_BOUND) + 1.0 / max(far, SPIRAL_MIN_BOUND))
+
 
 def _write_video(path: Path, frames: list[np.ndarray], fps: int = 12) -> Path:
     import imageio.v3 as iio
@@ -81,7 +92,7 @@ def render_poses(cfg: DictConfig, scene) -> list[tuple[str, torch.Tensor]]:
     elif path == "spiral":
         if int(cfg.frames) <= 0:
             raise ConfigError(f"frames={cfg.frames}: expected a positive integer")
-        focus_depth = 2.0 / (1.0 / max(scene.near, 1e-3) + 1.0 / max(scene.far, 1e-3))
+        focus_depth = spiral_focus_depth(scene.near, scene.far)
         poses = spiral_path(scene.poses[scene.train_ids].double(), focus_depth, int(cfg.frames)).float()
         chosen = range(len(poses)) if cfg.views is None else [int(v) for v in cfg.views]
         return [(f"spiral_{i:03d}", poses[i]) for i in chosen if 0 <= i < len(poses)]
@@ -142,7 +153,7 @@ def render_run(cfg: DictConfig) -> Path:
     if "focus" in sweeps and first is not None:
         d = first["disparity"].flatten()
         lo, hi = float(torch.quantile(d, 0.02)), float(torch.quantile(d, 0.98))
-        K_sweep = K if K > 0 else 0.25 * min(scene.height, scene.width) / 8 / max(hi - lo, 1e-3)
+        K_sweep = K if K > 0 else 0.25 * min(scene.height, scene.width) / 8 / max(hi - lo, SWEEP_MIN_DISPARITY_RANGE)
         values = np.linspace(hi, lo, frames)
         video = [_apply_lens(head, first, K_sweep, float(v)) for v in values]
         _write_video(out_dir / f"focus_sweep.{cfg.video_format}", video)

@@ -52,6 +52,12 @@ class SfmResult:
     seconds: float
 
 
+#: Where an image sees only one depth (near == far), the far bound is widened to
+#: ``near * (1 + THIN_BOUNDS_REL) + THIN_BOUNDS_ABS``: guards the zero-width interval that the loader
+#: rejects (near must be < far).
+THIN_BOUNDS_REL = 1e-3
+THIN_BOUNDS_ABS = 1e-9
+
 def resolve_image_folder(images: str | os.PathLike) -> Path:
     """The folder of images to reconstruct: ``images`` itself, or its all-in-focus ``f11`` folder."""
     images = Path(images)
@@ -124,7 +130,7 @@ def depth_bounds(cam_from_world: np.ndarray, sparse: dict[str, np.ndarray], name
             )
         bounds[i] = np.percentile(z, BOUNDS_PERCENTILES)
         if bounds[i, 0] >= bounds[i, 1]:
-            bounds[i, 1] = bounds[i, 0] * (1.0 + 1e-3) + 1e-9  # one visible point: a thin but valid interval
+            bounds[i, 1] = bounds[i, 0] * (1.0 + THIN_BOUNDS_REL) + THIN_BOUNDS_ABS  # one visible point: a thin but valid interval
     return bounds
 
 

@@ -20,6 +20,9 @@ MAX_RADIUS_FRACTION_OF_PATCH = 0.25
 #: Smallest disparity range (working units) used to scale the K candidates; guards a division by a
 #: zero range on a flat (single-depth) patch set.
 MIN_DISPARITY_RANGE = 1e-3
+#: Smallest focus-disparity candidate: a focus at infinity (disparity 0, e.g. empty background rays)
+#: is moved to this, since the lens parametrisation (softplus) needs a positive value.
+MIN_FOCUS_DISPARITY_CANDIDATE = 1e-4
 
 
 def candidate_grid(
@@ -39,7 +42,7 @@ def candidate_grid(
     k_max = MAX_RADIUS_FRACTION_OF_PATCH * patch_size / span
     ladder = k_max * torch.pow(2.0, -torch.arange(num_K - 1, dtype=torch.float32).flip(0))
     K = torch.cat([torch.zeros(1), ladder])
-    focus = torch.quantile(flat, torch.linspace(0.0, 1.0, num_focus)).clamp_min(1e-4)
+    focus = torch.quantile(flat, torch.linspace(0.0, 1.0, num_focus)).clamp_min(MIN_FOCUS_DISPARITY_CANDIDATE)
     return K, focus
 
 

@@ -24,13 +24,17 @@ class AtomicCheckpointIO(TorchCheckpointIO):
             torch.save(checkpoint, tmp)
 
 
+#: Smallest disparity range the preview colour map divides by: guards a flat (constant) disparity map.
+PREVIEW_MIN_DISPARITY_RANGE = 1e-8
+
+
 def disparity_to_rgb(disparity: torch.Tensor) -> np.ndarray:
     """(H, W) disparity -> (H, W, 3) colour image in [0, 1] (min-max normalised, 'turbo' colormap)."""
     import matplotlib
 
     d = disparity.detach().float().cpu().numpy()
     lo, hi = np.percentile(d, 1), np.percentile(d, 99)
-    norm = np.clip((d - lo) / max(hi - lo, 1e-8), 0, 1)
+    norm = np.clip((d - lo) / max(hi - lo, PREVIEW_MIN_DISPARITY_RANGE), 0, 1)
     return matplotlib.colormaps["turbo"](norm)[..., :3].astype(np.float32)
 
 

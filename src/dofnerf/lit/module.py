@@ -27,6 +27,14 @@ from dofnerf.errors import DofnerfError
 #: Step seeds: torch's RNG is re-seeded at every step from (seed, step) so that stochastic sampling
 #: (stratified jitter, noise) is identical after a resume.
 _STEP_SEED_STRIDE = 1_000_003
+#: Smallest batch MSE turned into a progress-bar PSNR: guards log10(0) for a perfectly fitted batch
+#: (the PSNR shown is then capped at 100 dB).
+TRAIN_PSNR_MIN_MSE = 1e-10
+
+
+def batch_psnr(mse: float) -> float:
+    """PSNR (dB) of a batch MSE for the progress bar, capped at 100 dB (see TRAIN_PSNR_MIN_MSE)."""
+    return -10.0 * math.log10(max(float(mse), TRAIN_PSNR_MIN_MSE))
 
 
 class NonFiniteError(DofnerfError):
@@ -225,7 +233,7 @@ class DofNerfModule(L.LightningModule):
         loss = sum(parts.values())
         with torch.no_grad():
             mse = float(parts["rgb"].detach())
-            psnr_value = -10.0 * math.log10(max(mse, 1e-10))
+            psnr_value = batch_psnr(mse)
         return loss, parts, psnr_value
 
     def _required_batch(self, step: int, device: torch.device) -> dict:

@@ -9,6 +9,9 @@ from torch import Tensor
 
 #: Smallest vector norm normalised by :func:`_unit`; guards a division by zero for degenerate input.
 UNIT_NORM_MIN = 1e-12
+#: Smallest spiral radius per axis (working units): guards a degenerate spiral (all cameras on one
+#: point or one line) that would not move at all.
+SPIRAL_MIN_RADIUS = 1e-3
 
 
 def _unit(v: Tensor) -> Tensor:
@@ -47,7 +50,7 @@ def spiral_path(poses: Tensor, focus_depth: float, frames: int, *, rotations: fl
     avg = mean_pose(poses)
     offsets = poses[:, :, 3] - avg[:, 3]
     local = offsets @ avg[:, :3]  # (N, 3) in the mean camera's axes
-    radii = torch.quantile(local.abs(), 0.9, dim=0).clamp_min(1e-3) * radius_scale
+    radii = torch.quantile(local.abs(), 0.9, dim=0).clamp_min(SPIRAL_MIN_RADIUS) * radius_scale
     target = avg[:, 3] - avg[:, 2] * focus_depth
     out = []
     for i in range(frames):
