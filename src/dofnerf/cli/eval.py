@@ -24,7 +24,7 @@ def evaluate_run(run_dir: str, *, checkpoint=None, lpips_net=None, device: str =
     from dofnerf.lit.evaluate import evaluate_views
     from dofnerf.lit.load import load_run
     from dofnerf.lit.metrics import LpipsScorer
-    from dofnerf.lit.run import METRICS_FILE, lens_report
+    from dofnerf.lit.run import METRICS_FILE, lens_report, score_summary
 
     cfg, scene, module = load_run(run_dir, checkpoint, device=device)
     net = lpips_net or str(cfg.eval.lpips_net)
@@ -35,10 +35,7 @@ def evaluate_run(run_dir: str, *, checkpoint=None, lpips_net=None, device: str =
     )
     path = Path(run_dir) / METRICS_FILE
     metrics = json.loads(path.read_text()) if path.is_file() else {"status": "evaluated"}
-    metrics["metrics"] = {
-        "psnr": result["psnr"], "ssim": result["ssim"], "lpips": result["lpips"], "lpips_net": net,
-        "lpips_note": lpips.unavailable_reason,
-    }
+    metrics["metrics"] = score_summary(result, net, lpips)
     metrics["views"] = result["views"]
     metrics["render_seconds_per_image"] = result["render_seconds_per_image"]
     metrics["lens"] = lens_report(module, scene)

@@ -311,6 +311,17 @@ def timing_report(module) -> dict:
     return out
 
 
+def score_summary(result: dict, lpips_net: str, lpips) -> dict:
+    """The ``metrics`` block of metrics.json from :func:`evaluate_views`' result (train and eval share it)."""
+    return {
+        "psnr": result["psnr"],
+        "ssim": result["ssim"],
+        "lpips": result["lpips"],
+        "lpips_net": lpips_net,
+        "lpips_note": lpips.unavailable_reason,
+    }
+
+
 def finish_run(cfg, module, scene, run_dir: Path, *, curve, wall_seconds: float, train_seconds: float) -> dict:
     """Evaluate test views all-in-focus, write renders and metrics.json (atomically, last)."""
     from dofnerf.lit.evaluate import evaluate_views
@@ -344,13 +355,7 @@ def finish_run(cfg, module, scene, run_dir: Path, *, curve, wall_seconds: float,
             "config_hash": config_hash(cfg),
             "run_dir": str(run_dir),
         },
-        "metrics": {
-            "psnr": result["psnr"],
-            "ssim": result["ssim"],
-            "lpips": result["lpips"],
-            "lpips_net": str(cfg.eval.lpips_net),
-            "lpips_note": lpips.unavailable_reason,
-        },
+        "metrics": score_summary(result, str(cfg.eval.lpips_net), lpips),
         "views": result["views"],
         "steps": int(module.global_step),
         "wall_seconds": wall_seconds,

@@ -221,6 +221,21 @@ def table_title(table: Table) -> str:
     return f"Table {table.table}: {TITLES.get(table.table, '')} ({suite})"
 
 
+
+def _metric_cells(row, table, bold) -> list[str]:
+    """Our metrics, the paper's and (if shown) the differences of one row, best ones through ``bold``
+    (the Markdown and LaTeX renderers differ only in how they embolden)."""
+    cells = []
+    for metric in METRICS:
+        text = _ours_cell(row, metric)
+        cells.append(bold(text) if metric in row.bold_ours else text)
+    for metric in METRICS:
+        text = fmt(row.paper[metric], metric)
+        cells.append(bold(text) if metric in row.bold_paper else text)
+    if table.show_diff:
+        cells += [fmt(row.diff(m), m, signed=True) for m in METRICS]
+    return cells
+
 def render_markdown(table: Table) -> str:
     """The table as GitHub Markdown, followed by notes and the missing / failed cells."""
     lines = [f"## {table_title(table)}", ""]
@@ -241,14 +256,7 @@ def render_markdown(table: Table) -> str:
         cells = [scene, row.label]
         if table.table == 6:
             cells += [_flag_mark(row, 0, ("✓", "✗", "—")), _flag_mark(row, 1, ("✓", "✗", "—"))]
-        for metric in METRICS:
-            text = _ours_cell(row, metric)
-            cells.append(f"**{text}**" if metric in row.bold_ours else text)
-        for metric in METRICS:
-            text = fmt(row.paper[metric], metric)
-            cells.append(f"**{text}**" if metric in row.bold_paper else text)
-        if table.show_diff:
-            cells += [fmt(row.diff(m), m, signed=True) for m in METRICS]
+        cells += _metric_cells(row, table, lambda text: f"**{text}**")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
     gains = gain_summary(table)
@@ -345,14 +353,7 @@ def render_latex(table: Table) -> str:
         cells = [scene, _latex_escape(row.label)]
         if flag_cols:
             cells += [_flag_mark(row, 0, ("\\checkmark", "$\\times$", "--")), _flag_mark(row, 1, ("\\checkmark", "$\\times$", "--"))]
-        for metric in METRICS:
-            text = _ours_cell(row, metric)
-            cells.append(f"\\textbf{{{text}}}" if metric in row.bold_ours else text)
-        for metric in METRICS:
-            text = fmt(row.paper[metric], metric)
-            cells.append(f"\\textbf{{{text}}}" if metric in row.bold_paper else text)
-        if table.show_diff:
-            cells += [fmt(row.diff(m), m, signed=True) for m in METRICS]
+        cells += _metric_cells(row, table, lambda text: f"\\textbf{{{text}}}")
         lines.append(" & ".join(cells) + " \\\\")
     lines += ["\\bottomrule", "\\end{tabular}", ""]
     return "\n".join(lines)
