@@ -92,10 +92,15 @@ def plain_config(cfg: DictConfig, *, skip: Sequence[str] = ("hydra",)) -> dict:
     return out
 
 
+#: Top-level keys that do not change what a run trains (left out of :func:`config_hash`).
+HASH_EXCLUDED_KEYS = ("hydra", "output_root", "run_name", "resume", "force", "threads", "report", "reuse_from")
+
+
 def config_hash(cfg: DictConfig) -> str:
-    """Short sha256 of the resolved config without ``hydra``, run folder names and resume/force flags
-    (the run's identity: two runs with equal hashes train the same thing)."""
-    container = plain_config(cfg, skip=("hydra", "output_root", "resume", "force", "threads"))
+    """Short sha256 of the resolved config without ``hydra``, run folder names, resume/force flags and
+    the sweep's bookkeeping (``report``, ``reuse_from``): the run's identity, so two runs with equal
+    hashes train the same thing (and a sweep may reuse one for the other, see ``reuse_from``)."""
+    container = plain_config(cfg, skip=HASH_EXCLUDED_KEYS)
     container.get("train", {}).pop("stop_at_step", None)
     text = json.dumps(container, sort_keys=True, default=str)
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -128,6 +133,8 @@ def require_positive_float(cfg: DictConfig, key: str, *, allow_zero: bool = Fals
     value = _get(cfg, key)
     if value is None and allow_none:
         return None
+    if isinstance(value, bool):  # float(True) == 1.0: a flag typed where a number belongs
+        raise ConfigError(f"{key}={value!r}: expected a number, not a boolean")
     try:
         number = float(value)
     except (TypeError, ValueError):
@@ -176,13 +183,20 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_positive_int(cfg, "data.factor")
     require_choice(cfg, "data.train_mix", ["alternate", "f4_obj", "f4_bak", "f11"])
     if cfg.data.kind == "builtin":
+        from dofnerf.data.scenes.catalog import SCENE_NAMES
+
+        require_choice(cfg, "data.scene", SCENE_NAMES)
         for key in ("data.width", "data.height", "data.num_views"):
             require_positive_int(cfg, key)
     if cfg.method.dof:
         require_positive_float(cfg, "method.gamma")
         require_choice(cfg, "method.units", ["physical", "legacy"])
         require_positive_float(cfg, "method.in_focus_radius_px", allow_zero=True)
+        require_positive_int(cfg, "method.in_focus_patch_every", allow_zero=True)
         require_positive_float(cfg, "lens.lr")
         require_positive_float(cfg, "lens.init_K", allow_zero=True)
         require_positive_float(cfg, "lens.init_focus_disparity")
         require_choice(cfg, "lens.init", ["data", "constant"])
+        require_choice(cfg, "lens.aperture_param", ["log", "softplus"])
+        require_positive_float(cfg, "lens.init_in_focus_tolerance", allow_zero=True)
+        require_positive_int(cfg, "lens.init_patches")

@@ -127,7 +127,7 @@ def test_eval_deterministic_training_random():
     assert torch.equal(a.rgb, b.rgb) and torch.equal(a.extras["t_samples"], b.extras["t_samples"])
     c = model(rays, training=True)
     assert not torch.equal(a.extras["coarse_t"], c.extras["coarse_t"])
-    off = tiny(perturb=False)
+    off = tiny(perturb=False, raw_noise_std=0.0)  # density noise would move the fine samples too
     off.load_state_dict(model.state_dict())
     d = off(rays, training=True)
     torch.testing.assert_close(d.extras["t_samples"], a.extras["t_samples"])  # no jitter; noise only in density

@@ -65,7 +65,11 @@ def test_experiment_composes(name):
         assert cfg.data.kind == "folder" and cfg.data.factor == 8 and cfg.data.holdout == 8
         assert cfg.data.root == "???"  # no env var set: the loader's "data.root is not set" error applies
     else:
-        assert cfg.hydra.runtime.choices.profile == "cpu" and cfg.data.kind == "builtin"
+        assert cfg.hydra.runtime.choices.profile == "bench" and cfg.data.kind == "builtin"
+        # the bench profile is cpu at half length, with the cpu backbone sizes
+        cpu = compose([f"experiment={name}", "profile=cpu"])
+        assert cfg.train.steps * 2 == cpu.train.steps and cfg.train.lr == cpu.train.lr
+        assert cfg.backbone.width == cpu.backbone.width and cfg.backbone.n_coarse == cpu.backbone.n_coarse
 
 
 def test_paper_protocol_details(monkeypatch):

@@ -58,6 +58,21 @@ def test_ray_sampler_is_a_function_of_seed_and_step():
     assert torch.equal(a.sample(10)["pixel"], x["pixel"])  # order of calls does not matter
     assert not torch.equal(a.sample(11)["pixel"], x["pixel"])
     assert not torch.equal(RaySampler(scene, 256, seed=4).sample(10)["pixel"], x["pixel"])
+
+
+def test_ray_sampler_restricted_to_images():
+    """The joint phase draws rays of the in-focus images only: image_ids restricts the pool, still a
+    function of (seed, step)."""
+    scene = _scene(n=9)
+    sampler = RaySampler(scene, 512, seed=0)
+    subset = torch.tensor([2, 5])
+    batch = sampler.sample(7, image_ids=subset)
+    assert set(batch["image_index"].tolist()) == {2, 5}
+    assert torch.equal(batch["pixel"], RaySampler(scene, 512, seed=0).sample(7, image_ids=subset)["pixel"])
+    expected = scene.images[batch["image_index"], batch["pixel"][:, 1], batch["pixel"][:, 0]]
+    torch.testing.assert_close(batch["rgb"], expected)
+    with pytest.raises(ValueError, match="empty"):
+        sampler.sample(7, image_ids=torch.tensor([], dtype=torch.int64))
     assert step_seed(3, 10) == 3 * 1_000_003 + 10
 
 

@@ -88,3 +88,73 @@ def test_focus_candidates_at_infinity_are_clamped_positive():
 
     _, focus = candidate_grid(torch.zeros(2, 8, 8), 8)
     assert float(focus.min()) == pytest.approx(MIN_FOCUS_DISPARITY_CANDIDATE)
+
+
+# --------------------------------------------------------------------------------------------------
+# log parametrisation of K, in-focus preference and refinement of the data init
+
+from dofnerf.dof.init import prefer_in_focus, refined_K_candidates  # noqa: E402
+from dofnerf.dof.lens import LOG_PARAM_MIN_K  # noqa: E402
+
+
+def test_log_parametrisation_round_trip_and_zero_guard():
+    values = torch.tensor([0.0, 0.3, 4.0, 18.0, 250.0])
+    lens = LensParams(5, init_K=values, aperture_param="log")
+    expected = values.clamp_min(LOG_PARAM_MIN_K)
+    torch.testing.assert_close(lens.K(), expected, rtol=1e-5, atol=0.0)
+    assert torch.isfinite(lens.raw_K).all()  # K = 0 stored as LOG_PARAM_MIN_K, not log(0) = -inf
+    lens.K()[0].backward()
+    assert float(lens.raw_K.grad[0]) > 0  # a K at the guard can still grow
+    legacy = LensParams(2, init_K=torch.tensor([5.0, 20.0]), aperture_param="log", k_factor=10.0)
+    torch.testing.assert_close(legacy.K(), torch.tensor([5.0, 20.0]), rtol=1e-5, atol=0.0)
+    legacy.set_values(torch.tensor([1]), K=torch.tensor([7.0]))
+    assert float(legacy.K()[1]) == pytest.approx(7.0, rel=1e-5)
+    with pytest.raises(ValueError, match="aperture_param"):
+        LensParams(1, aperture_param="relu")
+
+
+@pytest.mark.parametrize("start", [2.0, 200.0])
+def test_log_parametrisation_steps_are_relative_to_K(start):
+    """One Adam step (lr 0.05) moves K by about 5% of its value whatever its scale; under softplus it
+    moves K by about 0.05 in absolute terms (the reason log is the default in physical units)."""
+    moves = {}
+    for param in ("log", "softplus"):
+        lens = LensParams(1, init_K=start, aperture_param=param)
+        optimiser = torch.optim.Adam(lens.param_groups()["lens"], lr=0.05)
+        (-lens.K().sum()).backward()  # a loss that wants K larger
+        optimiser.step()
+        moves[param] = float(lens.K()[0]) - start
+    assert moves["log"] == pytest.approx(start * (torch.e**0.05 - 1), rel=1e-3)
+    slope = float(torch.sigmoid(inverse_softplus(torch.tensor(start))))  # dK/draw of softplus
+    assert moves["softplus"] == pytest.approx(0.05 * slope, rel=0.02)  # absolute: <= 0.05 at any K
+
+
+def test_prefer_in_focus_picks_sharp_within_tolerance_only():
+    K_c = torch.tensor([0.0, 1.0, 2.0])
+    F_c = torch.tensor([0.2, 0.5])
+    table = torch.tensor([[1.04, 1.04], [1.00, 1.10], [1.20, 1.30]], dtype=torch.float64)
+    assert prefer_in_focus(table, K_c, F_c, tolerance=0.0) == (1.0, pytest.approx(0.2))
+    assert prefer_in_focus(table, K_c, F_c, tolerance=0.05)[0] == 0.0  # 1.04 <= 1.00 * 1.05
+    assert prefer_in_focus(table, K_c, F_c, tolerance=0.03)[0] == 1.0  # 1.04 >  1.00 * 1.03
+    blurred = torch.tensor([[2.0, 2.0], [1.0, 1.1], [1.2, 1.3]], dtype=torch.float64)
+    assert prefer_in_focus(blurred, K_c, F_c, tolerance=0.5)[0] == 1.0  # blur explains it far better
+
+
+def test_refined_K_candidates_bracket_the_first_pass():
+    fine = refined_K_candidates(8.0, octaves=1.0, count=9)
+    assert fine.shape == (9,)
+    torch.testing.assert_close(fine[[0, 4, 8]], torch.tensor([8.0 / 2**0.5, 8.0, 8.0 * 2**0.5]))
+    ratios = fine[1:] / fine[:-1]
+    torch.testing.assert_close(ratios, torch.full((8,), 2 ** (1 / 8)))
+
+
+def test_refined_focus_candidates_span_the_neighbouring_coarse_steps():
+    from dofnerf.dof.init import MIN_FOCUS_DISPARITY_CANDIDATE, refined_focus_candidates
+
+    coarse = torch.tensor([0.1, 0.2, 0.3, 0.5, 0.65])
+    inner = refined_focus_candidates(0.3, coarse, count=9)
+    torch.testing.assert_close(inner[[0, -1]], torch.tensor([0.2, 0.5]))
+    edge = refined_focus_candidates(0.65, coarse, count=9)  # best at the top edge: one step beyond
+    torch.testing.assert_close(edge[[0, -1]], torch.tensor([0.5, 0.8]))
+    low = refined_focus_candidates(0.1, coarse, count=9)  # clamped at the smallest focus candidate
+    assert float(low.min()) == pytest.approx(MIN_FOCUS_DISPARITY_CANDIDATE) and float(low.max()) == pytest.approx(0.2)

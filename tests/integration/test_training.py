@@ -87,12 +87,12 @@ def test_frozen_lens_parameter_stays_at_its_initial_value(tmp_path, row, frozen,
     metrics, run_dir = _train(tmp_path, f"lens={row}")
     state = _weights(run_dir)
     init = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
-    from dofnerf.dof.lens import inverse_softplus
+    from dofnerf.dof.lens import LensParams
 
-    init_value = 0.5
-    expected = inverse_softplus(torch.full_like(state[f"lens.{frozen}"], init_value))
-    torch.testing.assert_close(state[f"lens.{frozen}"], expected, rtol=0, atol=0)
-    assert not torch.allclose(state[f"lens.{learned}"], inverse_softplus(torch.full_like(state[f"lens.{learned}"], init_value)))
+    n = state[f"lens.{frozen}"].numel()
+    initial = LensParams(n, init_K=0.5, init_focus_disparity=0.5)  # the smoke config's initial values
+    torch.testing.assert_close(state[f"lens.{frozen}"], getattr(initial, frozen).detach(), rtol=0, atol=0)
+    assert not torch.allclose(state[f"lens.{learned}"], getattr(initial, learned).detach())
     # the frozen one is not in the optimiser
     opt_state = init["optimizer_states"][0]
     names = [g["name"] for g in opt_state["param_groups"]]
@@ -107,6 +107,42 @@ def test_baseline_method_has_no_lens(tmp_path):
     metrics, _ = _train(tmp_path, "method=nerf")
     assert metrics["lens"] is None and metrics["identity"]["method"] == "nerf"
     assert "joint_step_ms" not in metrics["timing_ms"]
+
+
+def test_in_focus_images_train_on_rays_in_the_joint_phase(tmp_path):
+    """All-in-focus inputs whose lens init finds K = 0: every joint step trains the field on random rays
+    of the in-focus images (the batches NeRF gets at those steps), and every in_focus_patch_every-th
+    also scatters its patch for a lens-only gradient."""
+    common = ("data.train_mix=f11", "method.in_focus_images_as_rays=true", "method.in_focus_patch_every=3",
+              "lens.aperture_param=log", "lens.init_in_focus_tolerance=10.0")  # tolerance: K = 0 for sure
+    metrics, run_dir = _train(tmp_path / "rays", *common)
+    summary = metrics["lens"]["summary"]
+    joint = 12 - 6  # smoke: steps 12, pretrain 6
+    assert summary["in_focus_ray_steps"] == joint
+    assert all(r["K"] < 1e-2 for r in metrics["lens"]["per_image"])
+    assert "joint_rays_step_ms" in metrics["timing_ms"]
+    logged = (run_dir / "logs" / "csv-0" / "metrics.csv").read_text()
+    assert "loss/lens_patch" in logged  # joint steps 0 and 3: the lens-only patch loss
+    off, _ = _train(tmp_path / "off", *common[:1], "method.in_focus_images_as_rays=false",
+                    "lens.aperture_param=log", "lens.init_in_focus_tolerance=10.0")
+    assert off["lens"]["summary"]["in_focus_ray_steps"] == 0
+    blurred, _ = _train(tmp_path / "blurred", "method.in_focus_images_as_rays=true", "lens.init=constant",
+                        "lens.init_K=18.0")
+    assert blurred["lens"]["summary"]["in_focus_ray_steps"] == 0  # defocused images keep their patches
+
+
+def test_all_in_focus_dof_trains_the_field_exactly_as_nerf(tmp_path):
+    """Table 5's property by construction: when every training image is found in focus, DoF-NeRF's
+    field gets NeRF's batches and updates (same seed), so the two fields end bit-identical."""
+    common = ("data.train_mix=f11", "train.joint_lr=null")
+    _, nerf_dir = _train(tmp_path / "nerf", "method=nerf", *common)
+    _, dof_dir = _train(tmp_path / "dof", *common, "method.in_focus_images_as_rays=true", "method.in_focus_patch_every=2",
+                        "lens.aperture_param=log", "lens.init_in_focus_tolerance=10.0")
+    nerf, dof = _weights(nerf_dir), _weights(dof_dir)
+    field = [k for k in nerf if k.startswith("backbone.")]
+    assert field and all(k in dof for k in field)
+    for key in field:
+        assert torch.equal(nerf[key], dof[key]), key
 
 
 def test_legacy_units_run(tmp_path):

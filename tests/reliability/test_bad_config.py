@@ -83,6 +83,9 @@ INVALID_NUMBERS = [
     ("train.pretrain_steps=50", "train.pretrain_steps"),  # > train.steps = 12
     ("method.gamma=0", "method.gamma"),
     ("lens.lr=-1", "lens.lr"),
+    ("train.lr=true", "train.lr"),  # a boolean is not a number (float(True) would read as 1.0)
+    ("lens.init_K=false", "lens.init_K"),
+    ("data.scene=nope", "data.scene"),  # named by its config key, with the valid scenes
 ]
 #: The subset also run through the real CLI (one per place the check lives: config validation, the
 #: scene-size check after loading, the backbone's own constructor check, the DoF method's keys).
@@ -165,7 +168,7 @@ def _must_reject(key: str, value) -> bool:
     if value is None:
         return not (spec[0] == "float" and spec[2])
     if isinstance(value, bool):
-        return spec[0] == "int"
+        return True  # a flag is not a number, for integer and float keys alike
     if isinstance(value, (int, float)):
         if isinstance(value, float) and (math.isnan(value) or math.isinf(value)):
             return True

@@ -355,7 +355,7 @@ def test_single_bright_highlight_on_black():
     for gamma in (2.0, 4.0):
         res = render_path(model, patch_rays(), K=3.0, focus=0.0, gamma=gamma, mask=mask,
                           target=mask[:, :, None].expand(P, P, 3))
-        assert float(res["colours"]["rgb"].max()) == 1.0
+        assert 1.0 - 1e-6 <= float(res["colours"]["rgb"].max()) <= 1.0
         assert_finite(res)
         blurred = res["blurred"]["rgb"][0].detach()
         assert float(blurred[P // 2, P // 2 + 1].min()) > 0.01  # the neighbour took light

@@ -58,7 +58,9 @@ def test_hard_scene_trains_through_both_phases(tmp_path, variant):
         assert _finite(row["K"]) and row["K"] >= 0 and _finite(row["focus_disparity"]) and row["focus_disparity"] > 0
     summary = lens["summary"]
     joint_steps = int(cfg.train.steps) - int(cfg.train.pretrain_steps)
-    assert summary["scatter_steps"] + summary["scatter_skipped_in_focus"] == joint_steps
+    # every joint step either scattered its patch, skipped an in-focus patch, or trained an in-focus
+    # image on rays (method.in_focus_images_as_rays)
+    assert summary["scatter_steps"] + summary["scatter_skipped_in_focus"] + summary["in_focus_ray_steps"] == joint_steps
     if variant == "strong-blur":
         assert summary["scatter_steps"] == joint_steps  # the scatter ran at every joint step
     if variant in LIVE:

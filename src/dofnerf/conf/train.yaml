@@ -23,6 +23,9 @@ run_name: ${hydra:runtime.choices.data}-${data.scene}/${hydra:runtime.choices.me
 resume: true
 # Re-run even if metrics.json says the run finished.
 force: false
+# A folder of finished runs (searched recursively): a run whose config hash equals one of them is
+# copied from it instead of trained (the bench sweeps set it, so cells shared by tables train once).
+reuse_from: null
 # torch threads (CPU); null = torch's default. Two processes training at once on 2 cores halve both.
 threads: null
 

@@ -73,11 +73,16 @@ class RaySampler:
             raise ConfigError("RaySampler: the scene has no training views")
         self.pixels_per_image = scene.height * scene.width
 
-    def sample(self, step: int) -> dict:
+    def sample(self, step: int, image_ids: Optional[Tensor] = None) -> dict:
+        """The batch of ``step``; ``image_ids`` (K,) restricts the draw to those training images (the
+        joint phase's in-focus images), else every training image."""
         generator = step_generator(self.seed, step)
-        total = self.train_ids.numel() * self.pixels_per_image
+        pool = self.train_ids if image_ids is None else torch.as_tensor(image_ids, dtype=torch.int64).flatten()
+        if pool.numel() == 0:
+            raise ValueError("RaySampler.sample: image_ids is empty")
+        total = pool.numel() * self.pixels_per_image
         flat = torch.randint(total, (self.batch_size,), generator=generator)
-        image_ids = self.train_ids[flat // self.pixels_per_image]
+        image_ids = pool[flat // self.pixels_per_image]
         within = flat % self.pixels_per_image
         pixels = torch.stack([within % self.scene.width, within // self.scene.width], dim=-1)
         rgb = self.scene.images[image_ids, pixels[:, 1], pixels[:, 0]]

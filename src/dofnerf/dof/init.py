@@ -46,6 +46,50 @@ def candidate_grid(
     return K, focus
 
 
+def refined_K_candidates(best_K: float, *, octaves: float = 1.0, count: int = 9) -> Tensor:
+    """A finer geometric ladder around ``best_K`` (from 2^-octaves/2 to 2^+octaves/2 times it), for a
+    second search pass: the first pass's ladder doubles K from rung to rung. (count,) float32."""
+    exponents = torch.linspace(-0.5 * octaves, 0.5 * octaves, count)
+    return float(best_K) * torch.pow(2.0, exponents)
+
+
+def refined_focus_candidates(best_focus: float, focus_candidates: Tensor, *, count: int = 9) -> Tensor:
+    """A finer focus ladder between the coarse candidates next to ``best_focus`` (one coarse step
+    beyond the grid when the best is at its edge: the first pass's quantiles are coarse where the
+    scene's disparities are sparse). (count,) float32, each >= MIN_FOCUS_DISPARITY_CANDIDATE."""
+    grid = torch.sort(focus_candidates.flatten().float()).values
+    position = int(torch.argmin((grid - float(best_focus)).abs()))
+    step_lo = grid[position] - grid[position - 1] if position > 0 else grid[min(position + 1, grid.numel() - 1)] - grid[position]
+    step_hi = grid[position + 1] - grid[position] if position + 1 < grid.numel() else step_lo
+    lo, hi = float(best_focus) - float(step_lo), float(best_focus) + float(step_hi)
+    return torch.linspace(lo, hi, count).clamp_min(MIN_FOCUS_DISPARITY_CANDIDATE)
+
+
+def prefer_in_focus(table: Tensor, K_candidates: Tensor, focus_candidates: Tensor, *, tolerance: float) -> tuple[float, float]:
+    """The (K, focus) of ``table``'s minimum, except K = 0 when the unblurred field explains the patches
+    within ``tolerance`` (relative MSE) of the best blur.
+
+    A field that is still imperfect after the pretrain phase has noise that any blur smooths, so on
+    all-in-focus images the plain minimum picks a small K > 0, which the joint phase then grows while
+    the field learns to pre-sharpen (Table 5 setting). ``tolerance`` is ``lens.init_in_focus_tolerance``.
+
+    Args:
+        table: (A, B) MSE per (K, focus) candidate, as from :func:`grid_search_lens`.
+        K_candidates: (A,), focus_candidates: (B,) as searched; K_candidates[k] == 0 marks the sharp row.
+    Returns:
+        (K, focus disparity).
+    """
+    flat = int(torch.argmin(table))
+    best_K = float(K_candidates[flat // table.shape[1]])
+    best_focus = float(focus_candidates[flat % table.shape[1]])
+    zero_rows = (K_candidates == 0).nonzero().flatten()
+    if best_K > 0 and zero_rows.numel() and tolerance > 0:
+        sharp_mse = float(table[int(zero_rows[0])].min())
+        if sharp_mse <= float(table.min()) * (1.0 + tolerance):
+            return 0.0, best_focus
+    return best_K, best_focus
+
+
 def grid_search_lens(
     sharp: Tensor,
     disparity: Tensor,

@@ -1,8 +1,17 @@
 """Per-image lens parameters: aperture slope K_i and focus disparity 1/F_i.
 
-Both are kept positive by a softplus parametrisation (raw -> log(1 + e^raw)): unlike the released
-code's ``relu(x) + 1e-5`` it cannot "die" at 0 (its gradient never vanishes exactly), and a parameter
-driven towards 0 stays finite and recoverable.
+Both are kept positive by a smooth parametrisation: unlike the released code's ``relu(x) + 1e-5``
+neither can "die" at 0 (the gradient never vanishes exactly), and a parameter driven towards 0 stays
+finite and recoverable.
+
+- focus: softplus (raw -> log(1 + e^raw)).
+- aperture K: ``aperture_param="log"`` (default, K = e^raw) or ``"softplus"`` (the paper-like choice).
+  K's scale is that of the scene (pixels per unit inverse depth: focal length x aperture / scene
+  scale), tens on the built-in scenes, and each image's K gets a gradient only when one of its patches
+  is drawn (every N-th joint step for N training images). Under softplus one Adam step moves K by about
+  ``lens.lr`` in absolute terms, so a K that starts at 5 needs hundreds of its own steps to reach 18; in
+  log space a step moves K by about ``lens.lr`` *relative* to its value, the same on any scene scale
+  (measured on the default scene: docs/benchmarks.md, "lens parametrisation").
 
 Units ("physical", the default): K in pixels of signed CoC radius per unit of working-unit inverse
 depth, so that the defocus radius is ``S = K * (disparity - focus_disparity)`` with disparity the metric
@@ -25,6 +34,13 @@ from torch import Tensor, nn
 #: Smallest value the inverse softplus is asked to invert (values below are clamped to it). Guards
 #: log(expm1(0)) = -inf when a lens value is initialised at exactly 0 (K = 0: in focus).
 SOFTPLUS_INVERSE_MIN = 1e-6
+
+#: Smallest K stored by the log parametrisation (pixels per unit disparity): guards log(0) = -inf when
+#: K is initialised at exactly 0 (an in-focus image). At disparities of order 1 the radius is then
+#: 1e-4 px, far below ScatterHead's in-focus threshold (an exact in-focus skip), and K can still grow.
+LOG_PARAM_MIN_K = 1e-4
+#: The aperture parametrisations LensParams accepts.
+APERTURE_PARAMS = ("log", "softplus")
 
 #: The released trainer multiplies its learned aperture by this factor ("legacy" units).
 LEGACY_K_FACTOR = 10.0
@@ -54,7 +70,8 @@ class LensParams(nn.Module):
         init_K: initial K (scalar or (num_images,) tensor), >= 0.
         init_focus_disparity: initial focus disparity (scalar or (num_images,)), > 0.
         learn_aperture, learn_focus: whether each is a learnable parameter or a frozen buffer.
-        k_factor: multiplies the softplus output (1 in physical units, 10 in legacy units).
+        k_factor: multiplies the parametrised K (1 in physical units, 10 in legacy units).
+        aperture_param: "log" (K = k_factor e^raw) or "softplus" (K = k_factor softplus(raw)).
     """
 
     def __init__(
@@ -66,15 +83,19 @@ class LensParams(nn.Module):
         learn_aperture: bool = True,
         learn_focus: bool = True,
         k_factor: float = 1.0,
+        aperture_param: str = "log",
     ) -> None:
         super().__init__()
         if num_images <= 0:
             raise ValueError(f"num_images must be positive, got {num_images}")
+        if aperture_param not in APERTURE_PARAMS:
+            raise ValueError(f"aperture_param must be one of {', '.join(APERTURE_PARAMS)}, got {aperture_param!r}")
+        self.aperture_param = aperture_param
         self.num_images = int(num_images)
         self.learn_aperture = bool(learn_aperture)
         self.learn_focus = bool(learn_focus)
         self.k_factor = float(k_factor)
-        raw_K = inverse_softplus(self._full(init_K) / self.k_factor)
+        raw_K = self._raw_from_K(self._full(init_K))
         raw_focus = inverse_softplus(self._full(init_focus_disparity))
         self._store("raw_K", raw_K, self.learn_aperture)
         self._store("raw_focus", raw_focus, self.learn_focus)
@@ -95,16 +116,23 @@ class LensParams(nn.Module):
         else:
             self.register_buffer(name, value)
 
+    def _raw_from_K(self, K: Tensor) -> Tensor:
+        scaled = K / self.k_factor
+        if self.aperture_param == "log":
+            return torch.log(scaled.clamp_min(LOG_PARAM_MIN_K))
+        return inverse_softplus(scaled)
+
     # ----------------------------------------------------------------------------------------------
     def K(self, image_index: Tensor | int | None = None) -> Tensor:
         """Aperture slope K (pixels per unit disparity) of the given images ((M,) or all (N,))."""
-        values = F.softplus(self.raw_K) * self.k_factor
-        return values if image_index is None else values[image_index]
+        raw = self.raw_K if image_index is None else self.raw_K[image_index]
+        values = torch.exp(raw) if self.aperture_param == "log" else F.softplus(raw)
+        return values * self.k_factor
 
     def focus_disparity(self, image_index: Tensor | int | None = None) -> Tensor:
         """Focus disparity 1/F (working units) of the given images ((M,) or all (N,))."""
-        values = F.softplus(self.raw_focus)
-        return values if image_index is None else values[image_index]
+        raw = self.raw_focus if image_index is None else self.raw_focus[image_index]
+        return F.softplus(raw)
 
     @torch.no_grad()
     def set_values(self, image_index: Tensor, K: Tensor | None = None, focus_disparity: Tensor | None = None) -> None:
@@ -113,7 +141,7 @@ class LensParams(nn.Module):
         A frozen parameter is never changed: values given for it are ignored.
         """
         if K is not None and self.learn_aperture:
-            self.raw_K[image_index] = inverse_softplus(K.to(self.raw_K) / self.k_factor)
+            self.raw_K[image_index] = self._raw_from_K(K.to(self.raw_K))
         if focus_disparity is not None and self.learn_focus:
             self.raw_focus[image_index] = inverse_softplus(focus_disparity.to(self.raw_focus))
 
@@ -124,7 +152,7 @@ class LensParams(nn.Module):
     def extra_repr(self) -> str:
         return (
             f"num_images={self.num_images}, learn_aperture={self.learn_aperture}, "
-            f"learn_focus={self.learn_focus}, k_factor={self.k_factor}"
+            f"learn_focus={self.learn_focus}, k_factor={self.k_factor}, aperture_param={self.aperture_param}"
         )
 
 

@@ -117,6 +117,51 @@ class PhaseProgressBar(TQDMProgressBar):
         return items
 
 
+def _clock(seconds: float) -> str:
+    minutes, secs = divmod(int(round(max(seconds, 0.0))), 60)
+    return f"{minutes}:{secs:02d}"
+
+
+class PlainProgressLog(L.Callback):
+    """Progress for logs (stdout not a terminal: sweeps, CI, ``> file``): one plain line every
+    ``every`` steps and at the end, instead of a carriage-return bar that floods the file.
+
+    Line: ``step 300/3000 (10%) phase=pretrain loss=0.0123 train_psnr=19.1 test_psnr=18.3 elapsed 0:17 eta 2:34``.
+    """
+
+    def __init__(self, total_steps: int, lines: int = 20, stream=None) -> None:
+        self.total = int(total_steps)
+        self.every = max(1, self.total // max(1, int(lines)))
+        self.stream = stream
+        self._started: Optional[float] = None
+        self._first_step = 0
+
+    def on_train_start(self, trainer, pl_module) -> None:
+        self._started = time.perf_counter()
+        self._first_step = int(trainer.global_step)
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        import sys
+
+        step = int(trainer.global_step)
+        if step % self.every and step < self.total:
+            return
+        elapsed = time.perf_counter() - (self._started or time.perf_counter())
+        done = max(step - self._first_step, 1)
+        eta = elapsed / done * (self.total - step)
+        metrics = trainer.callback_metrics
+        parts = [f"step {step}/{self.total} ({100 * step // max(self.total, 1)}%)"]
+        if hasattr(pl_module, "phase"):
+            parts.append(f"phase={pl_module.phase()}")
+        for name, fmt in (("loss", "{:.4g}"), ("train_psnr", "{:.2f}")):
+            if name in metrics:
+                parts.append(f"{name}={fmt.format(float(metrics[name]))}")
+        if getattr(pl_module, "last_test_psnr", None) is not None:
+            parts.append(f"test_psnr={pl_module.last_test_psnr:.2f}")
+        parts.append(f"elapsed {_clock(elapsed)} eta {_clock(eta)}")
+        print(" ".join(parts), file=self.stream or sys.stdout, flush=True)
+
+
 class StopAtStep(L.Callback):
     """Stop training after global step ``step`` (``train.stop_at_step``: split a run over sessions)."""
 

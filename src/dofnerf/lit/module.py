@@ -19,7 +19,13 @@ from torch import Tensor
 from dofnerf.api import Backbone, RenderOutput, SceneInfo
 from dofnerf.config import instantiate
 from dofnerf.dof.head import ScatterHead, k_factor_for_units, lens_disparity
-from dofnerf.dof.init import candidate_grid, grid_search_lens
+from dofnerf.dof.init import (
+    candidate_grid,
+    grid_search_lens,
+    prefer_in_focus,
+    refined_focus_candidates,
+    refined_K_candidates,
+)
 from dofnerf.dof.lens import LensParams
 from dofnerf.dof.schedule import JOINT, PRETRAIN, field_base_lr, joint_step, lr_at, phase_at
 from dofnerf.errors import DofnerfError
@@ -35,6 +41,12 @@ TRAIN_PSNR_MIN_MSE = 1e-10
 def batch_psnr(mse: float) -> float:
     """PSNR (dB) of a batch MSE for the progress bar, capped at 100 dB (see TRAIN_PSNR_MIN_MSE)."""
     return -10.0 * math.log10(max(float(mse), TRAIN_PSNR_MIN_MSE))
+
+
+#: Where in the joint phase the scatter cost probe runs (fractions of its length), and how many paired
+#: with / without repeats it times at each (metrics.json reports the median ratio over all of them).
+PROBE_FRACTIONS = (0.1, 0.3, 0.5, 0.7, 0.9)
+PROBE_REPEATS = 7
 
 
 class NonFiniteError(DofnerfError):
@@ -77,6 +89,7 @@ class DofNerfModule(L.LightningModule):
                 learn_aperture=bool(lens_cfg["learn_aperture"]),
                 learn_focus=bool(lens_cfg["learn_focus"]),
                 k_factor=k_factor_for_units(method["units"]),
+                aperture_param=str(lens_cfg.get("aperture_param", "log")),
             )
             self.head = ScatterHead(
                 gamma=float(method["gamma"]),
@@ -91,6 +104,7 @@ class DofNerfModule(L.LightningModule):
         self.timings: dict[str, list[float]] = {}
         self.scatter_skipped = 0
         self.scatter_ran = 0
+        self.in_focus_ray_steps = 0
         self.cost_probe: dict[str, float] = {}
         self.lens_init_report: Optional[dict] = None
         self._probe_inputs = None
@@ -161,7 +175,7 @@ class DofNerfModule(L.LightningModule):
 
         _sync(device)
         t0 = time.perf_counter()
-        loss, parts, psnr_value = self._loss(step, phase, device)
+        loss, parts, psnr_value, label = self._loss(step, phase, device)
         _sync(device)
         t2 = time.perf_counter()
         optimizer.zero_grad(set_to_none=True)
@@ -175,39 +189,67 @@ class DofNerfModule(L.LightningModule):
         optimizer.step()
         _sync(device)
         t4 = time.perf_counter()
-        self._record(f"{phase}_forward_ms", (t2 - t0) * 1e3)
-        self._record(f"{phase}_backward_ms", (t3 - t2) * 1e3)
-        self._record(f"{phase}_optimizer_ms", (t4 - t3) * 1e3)
-        self._record(f"{phase}_step_ms", (t4 - t0) * 1e3)
-        if phase == JOINT:
+        self._record(f"{label}_forward_ms", (t2 - t0) * 1e3)
+        self._record(f"{label}_backward_ms", (t3 - t2) * 1e3)
+        self._record(f"{label}_optimizer_ms", (t4 - t3) * 1e3)
+        self._record(f"{label}_step_ms", (t4 - t0) * 1e3)
+        if self._probe_inputs is not None:
             self._maybe_probe_cost(step, *self._probe_inputs)
             self._probe_inputs = None
 
-        self.log("loss", loss.detach(), prog_bar=True, on_step=True)
-        self.log("train_psnr", psnr_value, prog_bar=True, on_step=True)
-        self.log("phase", float(phase == JOINT), prog_bar=False, on_step=True)
-        for name, value in lrs.items():
-            self.log(f"lr/{name}", value, on_step=True)
-        for name, value in parts.items():
-            self.log(f"loss/{name}", value.detach(), on_step=True)
-        if self.lens is not None and step % 25 == 0:
-            self.log("lens/K_mean", self.lens.K().mean(), on_step=True)
+        if self._logs_this_step():
+            self.log("loss", loss.detach(), prog_bar=True, on_step=True)
+            self.log("train_psnr", psnr_value, prog_bar=True, on_step=True)
+            self.log("phase", float(phase == JOINT), prog_bar=False, on_step=True)
+            for name, value in lrs.items():
+                self.log(f"lr/{name}", value, on_step=True)
+            for name, value in parts.items():
+                self.log(f"loss/{name}", value.detach(), on_step=True)
+            if self.lens is not None:
+                self.log("lens/K_mean", self.lens.K().mean(), on_step=True)
         return loss.detach()
 
+    def _logs_this_step(self) -> bool:
+        """Whether the loggers write this step (trainer.log_every_n_steps): ``self.log`` costs about
+        1 ms a call on CPU (8 calls = 10% of a small step), so values are logged only when written."""
+        try:
+            return bool(self.trainer._logger_connector.should_update_logs)
+        except (AttributeError, RuntimeError):  # no trainer attached (unit use) or another Lightning
+            return True
+
     # ------------------------------------------------------------------------------------------------
-    def _loss(self, step: int, phase: str, device: torch.device) -> tuple[Tensor, dict[str, Tensor], float]:
+    def _loss(self, step: int, phase: str, device: torch.device) -> tuple[Tensor, dict[str, Tensor], float, str]:
+        """The step's loss: (total, named parts, batch PSNR, timing label: pretrain | joint | joint_rays)."""
         dm = self.datamodule
-        if phase == PRETRAIN:
-            batch = dm.ray_sampler.sample(step)
+        label = phase
+        batch = None
+        lens_patch, lens_part = None, None
+        if phase == JOINT:
+            js = joint_step(step, int(self.cfg["train"]["pretrain_steps"]))
+            batch = dm.patch_sampler.sample(js)
+            in_focus = self.in_focus_images_for_rays(int(batch["image_index"]))
+            if in_focus is not None:
+                # the drawn image is in focus: its scattered patch would equal the plain render, so
+                # the field trains on random rays of the in-focus images instead (decorrelated, as in
+                # the pretrain phase); every in_focus_patch_every-th such step the patch still gives
+                # the lens (only) a gradient, so an image can leave focus if its data says so
+                every = int(self.cfg["method"].get("in_focus_patch_every", 0))
+                lens_patch = batch if every > 0 and js % every == 0 else None
+                batch = dm.ray_sampler.sample(step, image_ids=in_focus)
+                label = "joint_rays"
+                self.in_focus_ray_steps += 1
+        if label != JOINT:
+            if batch is None:
+                batch = dm.ray_sampler.sample(step)
             rays = batch["rays"].to(device)
             target = batch["rgb"].to(device)
             t0 = time.perf_counter()
             out = self.backbone(rays, training=True)
             _sync(device)
-            self._record("pretrain_field_forward_ms", (time.perf_counter() - t0) * 1e3)
+            self._record(f"{label}_field_forward_ms", (time.perf_counter() - t0) * 1e3)
             predictions = out.supervised_rgbs()
+            lens_part = self._lens_only_patch_loss(lens_patch, device) if lens_patch is not None else None
         else:
-            batch = dm.patch_sampler.sample(joint_step(step, int(self.cfg["train"]["pretrain_steps"])))
             rays = batch["rays"].to(device)
             target = batch["rgb"].to(device)  # (P, P, 3)
             P_h, P_w = target.shape[0], target.shape[1]
@@ -226,6 +268,8 @@ class DofNerfModule(L.LightningModule):
             predictions = {k: v.reshape(-1, 3) for k, v in predictions.items()}
             self._probe_inputs = (batch, target)
         parts = {name: F.mse_loss(pred, target) for name, pred in predictions.items()}
+        if lens_part is not None:
+            parts["lens_patch"] = lens_part
         extra_batch = dict(batch)
         extra_batch.update(self._required_batch(step, device))
         for name, value in self.backbone.extra_losses(out, extra_batch, step=step).items():
@@ -234,7 +278,51 @@ class DofNerfModule(L.LightningModule):
         with torch.no_grad():
             mse = float(parts["rgb"].detach())
             psnr_value = batch_psnr(mse)
-        return loss, parts, psnr_value
+        return loss, parts, psnr_value, label
+
+    def in_focus_images_for_rays(self, image_index: int) -> Optional[Tensor]:
+        """The (K,) in-focus training images whose random rays replace a joint step's patch of
+        ``image_index``, or None when that image is not in focus (the step uses its patch).
+
+        An image is in focus when its largest possible radius, K_i max |d - d_F,i| over the scene's
+        disparity range, is below ``method.in_focus_radius_px``; off with
+        ``method.in_focus_images_as_rays=false``.
+        """
+        method = self.cfg["method"]
+        if self.lens is None or not bool(method.get("in_focus_images_as_rays", False)):
+            return None
+        with torch.no_grad():
+            train_ids = self.datamodule.scene.train_ids.to(self.lens.raw_focus.device)
+            bound = self.max_radius_px()[train_ids]
+            in_focus = train_ids[bound < float(method["in_focus_radius_px"])]
+        if not bool((in_focus == image_index).any()):
+            return None
+        return in_focus.cpu()
+
+    def _lens_only_patch_loss(self, batch: dict, device: torch.device) -> Tensor:
+        """MSE of an in-focus image's scattered patch with the field detached: a gradient for that
+        image's K and focus only (through the head's in-focus path), none for the field."""
+        rays = batch["rays"].to(device)
+        target = batch["rgb"].to(device)
+        with torch.no_grad():
+            out = self.backbone(rays, training=True)
+        predictions, _ = self.scatter_patch(out, int(batch["image_index"]), target.shape[0], target.shape[1])
+        return sum(F.mse_loss(pred, target) for pred in predictions.values())
+
+    @torch.no_grad()
+    def max_radius_px(self) -> Tensor:
+        """(N,) largest |defocus radius| (pixels) each image's lens can give over the scene's
+        disparity range (NDC: [0, 1 / ndc_near]; metric: [1 / far, 1 / near])."""
+        assert self.lens is not None and self.head is not None
+        info = self.scene_info
+        if info.ndc:
+            lo, hi = 0.0, 1.0 / float(info.ndc_near)
+        else:
+            lo, hi = 1.0 / max(float(info.far), 1e-12), 1.0 / max(float(info.near), 1e-12)
+        bounds = lens_disparity(torch.tensor([lo, hi]), units=self.head.units, ndc_near=float(info.ndc_near))
+        focus = self.lens.focus_disparity().float().cpu()
+        reach = torch.maximum((focus - bounds.min()).abs(), (bounds.max() - focus).abs())
+        return self.lens.K().float().cpu().abs() * reach
 
     def _required_batch(self, step: int, device: torch.device) -> dict:
         """Batch entries the backbone declares in ``required_batch_keys`` (e.g. DS-NeRF's sparse depth)."""
@@ -270,14 +358,14 @@ class DofNerfModule(L.LightningModule):
         """At a few joint steps, time the same step with and without the scatter (a ratio in one run)."""
         train = self.cfg["train"]
         joint_steps = int(train["steps"]) - int(train["pretrain_steps"])
-        probe_at = {int(train["pretrain_steps"]) + int(joint_steps * f) for f in (0.25, 0.5, 0.75)}
+        probe_at = {int(train["pretrain_steps"]) + int(joint_steps * f) for f in PROBE_FRACTIONS}
         if step not in probe_at:
             return
         device = self.device
         rays = batch["rays"].to(device)
         P = int(round(math.sqrt(len(rays))))
         with_ms, without_ms = [], []
-        for _ in range(5):
+        for _ in range(PROBE_REPEATS):
             for use_scatter, bucket in ((True, with_ms), (False, without_ms)):
                 _sync(device)
                 t0 = time.perf_counter()
@@ -340,13 +428,16 @@ class DofNerfModule(L.LightningModule):
         gamma = float(self.cfg["method"]["gamma"])
         units = self.cfg["method"]["units"]
         chunk = int(self.cfg.get("eval", {}).get("chunk_rays", 8192))
+        tolerance = float(self.cfg["lens"].get("init_in_focus_tolerance", 0.0))
+        refine = bool(self.cfg["lens"].get("init_refine", False))
+        probe_patches = int(self.cfg["lens"].get("init_patches", 4))
         report = {}
         found_K, found_focus, ids = [], [], []
         was_training = self.backbone.training
         self.backbone.eval()
         for index in scene.train_ids.tolist():
             rays = image_rays(scene, index)
-            anchors = _probe_anchors(scene.height, scene.width, P, count=4)
+            anchors = _probe_anchors(scene.height, scene.width, P, count=probe_patches)
             sel = torch.cat(
                 [
                     (torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten()
@@ -359,14 +450,22 @@ class DofNerfModule(L.LightningModule):
             disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=self.scene_info.ndc_near)
             disparity = disparity.reshape(M, P, P)
             observed = torch.stack([scene.images[index, y : y + P, x : x + P] for y, x in anchors]).float()
+            # legacy units: the candidates are in legacy disparity units already (K / k_factor in set_values)
             K_c, F_c = candidate_grid(disparity, P)
-            best_K, best_focus, table = grid_search_lens(sharp, disparity, observed, K_c, F_c, gamma=gamma)
-            if units == "legacy":
-                pass  # the candidates are already in legacy disparity units; K is divided by k_factor in set_values
+            _, _, table = grid_search_lens(sharp, disparity, observed, K_c, F_c, gamma=gamma)
+            sharp_mse = float(table[0].min())  # K_c[0] == 0: the unblurred field
+            best_K, best_focus = prefer_in_focus(table, K_c, F_c, tolerance=tolerance)
+            best_mse = float(table.min())
+            if refine and best_K > 0:
+                # second pass: a finer (K, focus) grid around the first pass's best
+                K_fine = refined_K_candidates(best_K)
+                F_fine = refined_focus_candidates(best_focus, F_c)
+                best_K, best_focus, fine = grid_search_lens(sharp, disparity, observed, K_fine, F_fine, gamma=gamma)
+                best_mse = min(best_mse, float(fine.min()))
             ids.append(index)
             found_K.append(best_K)
             found_focus.append(best_focus)
-            report[int(index)] = {"K": best_K, "focus_disparity": best_focus, "mse": float(table.min())}
+            report[int(index)] = {"K": best_K, "focus_disparity": best_focus, "mse": best_mse, "mse_sharp": sharp_mse}
         self.backbone.train(was_training)
         index_t = torch.tensor(ids, device=self.lens.raw_K.device)
         self.lens.set_values(
@@ -375,6 +474,11 @@ class DofNerfModule(L.LightningModule):
             focus_disparity=torch.tensor(found_focus, device=index_t.device),
         )
         self.lens_init_report = report
+        in_focus = sum(1 for K in found_K if K == 0.0)
+        blurred = sorted(K for K in found_K if K > 0.0)
+        median = f"{blurred[len(blurred) // 2]:.3g}" if blurred else "-"
+        print(f"lens init: {len(found_K)} training images searched; {in_focus} in focus (K = 0), "
+              f"median K of the others {median} (working units)", flush=True)
 
     # checkpoint extras ----------------------------------------------------------------------------
     def on_save_checkpoint(self, checkpoint: dict) -> None:
@@ -382,6 +486,7 @@ class DofNerfModule(L.LightningModule):
             "timings": self.timings,
             "scatter_ran": self.scatter_ran,
             "scatter_skipped": self.scatter_skipped,
+            "in_focus_ray_steps": self.in_focus_ray_steps,
             "lens_init_report": self.lens_init_report,
         }
 
@@ -390,16 +495,20 @@ class DofNerfModule(L.LightningModule):
         self.timings = {k: list(v) for k, v in (extra.get("timings") or {}).items()}
         self.scatter_ran = int(extra.get("scatter_ran", 0))
         self.scatter_skipped = int(extra.get("scatter_skipped", 0))
+        self.in_focus_ray_steps = int(extra.get("in_focus_ray_steps", 0))
         self.lens_init_report = extra.get("lens_init_report")
 
 
 def _probe_anchors(height: int, width: int, patch: int, count: int) -> list[tuple[int, int]]:
-    """``count`` patch corners spread over the image (a deterministic grid, clamped inside)."""
-    side = max(1, int(math.ceil(math.sqrt(count))))
-    ys = torch.linspace(0, height - patch, side).round().long().tolist()
-    xs = torch.linspace(0, width - patch, side).round().long().tolist()
-    anchors = [(y, x) for y in ys for x in xs]
-    return anchors[:count] if len(anchors) >= count else anchors
+    """About ``count`` patch corners on a rows x cols grid spread evenly over the image, rows / cols
+    following the image's aspect ratio (12 patches of 32 px tile a 128 x 96 image exactly); clamped
+    inside the image, duplicates removed, row-major."""
+    count = max(1, int(count))
+    rows = max(1, min(count, int(round(math.sqrt(count * height / width)))))
+    cols = max(1, int(math.ceil(count / rows)))
+    ys = torch.linspace(0, height - patch, rows).round().long().tolist()
+    xs = torch.linspace(0, width - patch, cols).round().long().tolist()
+    return list(dict.fromkeys((y, x) for y in ys for x in xs))
 
 
 def _as_node(container: Any):

@@ -15,6 +15,7 @@ from __future__ import annotations
 import os
 import resource
 import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any, Optional
@@ -157,7 +158,13 @@ def train_run(cfg: DictConfig) -> dict:
 
     from dofnerf.data.datamodule import DofDataModule
     from dofnerf.data.from_config import load_scene_from_config
-    from dofnerf.lit.callbacks import AtomicCheckpointIO, CurveCallback, PhaseProgressBar, StopAtStep
+    from dofnerf.lit.callbacks import (
+        AtomicCheckpointIO,
+        CurveCallback,
+        PhaseProgressBar,
+        PlainProgressLog,
+        StopAtStep,
+    )
     from dofnerf.lit.module import DofNerfModule
 
     validate_train_config(cfg)
@@ -170,6 +177,10 @@ def train_run(cfg: DictConfig) -> dict:
 
         print(f"{run_dir}: already finished (metrics.json present); pass force=true to train again")
         return json.loads(metrics_path.read_text())
+    if cfg.get("reuse_from") and not cfg.get("force", False):
+        reused = reuse_finished_run(cfg, run_dir, Path(str(cfg.reuse_from)))
+        if reused is not None:
+            return reused
     save_config_copy(cfg, run_dir)
     if (run_dir / FAILED_FILE).is_file():
         (run_dir / FAILED_FILE).unlink()  # a new attempt; written again if it fails again
@@ -221,8 +232,11 @@ def train_run(cfg: DictConfig) -> dict:
     callbacks = [curve, checkpoint]
     if train.get("stop_at_step") is not None:
         callbacks.append(StopAtStep(int(train.stop_at_step)))
-    if enable_bar:
+    if enable_bar and sys.stdout.isatty():
         callbacks.append(PhaseProgressBar(refresh_rate=max(1, int(train.steps) // 200)))
+    elif enable_bar:  # a log file or a pipe: plain lines, not a carriage-return bar
+        callbacks.append(PlainProgressLog(int(train.steps)))
+        enable_bar = False
     trainer = L.Trainer(
         max_steps=int(train.steps),
         default_root_dir=str(run_dir),
@@ -252,6 +266,59 @@ def train_run(cfg: DictConfig) -> dict:
 
 
 FAILED_FILE = "failed.json"
+#: Run-folder entries not copied when a finished run is reused (large and only needed to resume).
+REUSE_SKIP = ("checkpoints", ".hydra", FAILED_FILE)
+
+
+def find_finished_twin(cfg: DictConfig, root: Path, run_dir: Path) -> Optional[Path]:
+    """A finished run under ``root`` (any depth) whose config hash equals this run's, or None.
+
+    Cells shared by several tables (Table 6's NeRF and "both" rows are cells of Tables 2 and 3 on the
+    built-in scenes) are then trained once."""
+    import json
+
+    if not root.is_dir():
+        return None
+    wanted = config_hash(cfg)
+    own = run_dir.resolve()
+    for path in sorted(root.rglob(METRICS_FILE)):
+        if path.parent.resolve() == own:
+            continue
+        try:
+            metrics = json.loads(path.read_text())
+        except (OSError, ValueError):
+            continue
+        identity = metrics.get("identity") or {}
+        if metrics.get("status") == "finished" and identity.get("config_hash") == wanted:
+            return path.parent
+    return None
+
+
+def reuse_finished_run(cfg: DictConfig, run_dir: Path, root: Path) -> Optional[dict]:
+    """Copy a finished twin run (same config hash, found under ``root``) into ``run_dir`` instead of
+    training; metrics.json is written last (atomically) and records ``reused_from``. None if no twin."""
+    import json
+    import shutil
+
+    twin = find_finished_twin(cfg, root, run_dir)
+    if twin is None:
+        return None
+    run_dir.mkdir(parents=True, exist_ok=True)
+    for entry in twin.iterdir():
+        if entry.name in REUSE_SKIP or entry.name == METRICS_FILE:
+            continue
+        target = run_dir / entry.name
+        if entry.is_dir():
+            shutil.copytree(entry, target, dirs_exist_ok=True)
+        else:
+            shutil.copy2(entry, target)
+    metrics = json.loads((twin / METRICS_FILE).read_text())
+    metrics["identity"]["run_dir"] = str(run_dir)
+    metrics["reused_from"] = str(twin)
+    save_config_copy(cfg, run_dir)
+    atomic_write_json(run_dir / METRICS_FILE, metrics)
+    print(f"{run_dir}: reused the finished run {twin} (same config hash {metrics['identity']['config_hash']})")
+    return metrics
 
 
 def mark_failed(cfg: DictConfig, message: str) -> Path:
@@ -300,6 +367,7 @@ def lens_report(module, scene) -> Optional[dict]:
     summary["focus_order_ok"] = (min(fg) > max(bg)) if fg and bg else None
     summary["scatter_steps"] = module.scatter_ran
     summary["scatter_skipped_in_focus"] = module.scatter_skipped
+    summary["in_focus_ray_steps"] = module.in_focus_ray_steps
     return {"per_image": rows, "summary": summary, "init": module.lens_init_report}
 
 

@@ -116,7 +116,7 @@ class NeRFBackbone(Backbone):
             for the fine network (which sees n_coarse + n_fine). ``n_fine = 0``: coarse network only.
         density_activation: a key of ``dofnerf.ops.volume.DENSITY_ACTIVATIONS``.
         raw_noise_std: std of Gaussian noise added to the raw density when training (NeRF's
-            regulariser; 1.0 in NeRF's LLFF configs, 0 here by default).
+            regulariser; 1.0, as in NeRF's and DoF-NeRF's LLFF configs; 0 turns it off).
         use_viewdirs: view-dependent colour.
         lindisp: coarse samples linear in inverse depth (not for NDC rays, whose t is linear in 1/z).
         perturb: stratified jitter of the coarse samples and random fine samples when training.
@@ -134,7 +134,7 @@ class NeRFBackbone(Backbone):
         n_coarse: int = 64,
         n_fine: int = 64,
         density_activation: str = "relu",
-        raw_noise_std: float = 0.0,
+        raw_noise_std: float = 1.0,
         use_viewdirs: bool = True,
         lindisp: bool = False,
         perturb: bool = True,

@@ -2,6 +2,10 @@
 learn_aperture: true
 learn_focus: true
 init: data              # data: per-image grid search at the start of the joint phase | constant
+init_in_focus_tolerance: 0.02  # data init: K = 0 when the unblurred field's MSE is within this (relative) of the best blur
+init_refine: true       # data init: a second, finer K ladder around the first pass's best
+init_patches: 12        # data init: patches per image (train.patch_size, on a grid over the image)
 init_K: 0.5             # constant init (paper: 0.5), pixels per unit disparity (physical units)
 init_focus_disparity: 0.5
 lr: 1.0e-2              # the lens parameters' own learning rate
+aperture_param: log     # log: K = e^raw (steps relative to K, any scene scale) | softplus: K = log(1 + e^raw)

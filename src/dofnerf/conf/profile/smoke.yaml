@@ -19,3 +19,7 @@ data:
   holdout: 4
 trainer:
   log_every_n_steps: 1
+lens:
+  # a smoke field (12 steps) cannot tell blur from noise: keep the plain best of the lens search, so
+  # that smoke runs exercise the scatter (the in-focus path has its own tests)
+  init_in_focus_tolerance: 0.0

@@ -17,3 +17,6 @@ report:
   table: 3
   suite: bench
   paper_scenes: {cards: fortress, deep: room}
+
+# cells shared with another table (equal config hash) are copied, not trained again
+reuse_from: ${output_root}/sweeps/bench

@@ -17,3 +17,6 @@ report:
   table: 6
   suite: bench
   paper_scenes: {deep: room, highlights: camera}
+
+# cells shared with another table (equal config hash) are copied, not trained again
+reuse_from: ${output_root}/sweeps/bench

@@ -10,7 +10,7 @@ dir_freqs: 4
 n_coarse: 64
 n_fine: 64
 density_activation: relu
-raw_noise_std: 0.0
+raw_noise_std: 1.0     # Gaussian noise on the raw density while training (NeRF and DoF-NeRF LLFF configs: 1); 0 = off
 use_viewdirs: true
 lindisp: false
 perturb: true

@@ -1,0 +1,3 @@
+# Profile bench uses the cpu sizes.
+defaults:
+  - dsnerf_cpu

@@ -1,0 +1,65 @@
+"""Cells shared by several tables are trained once: ``reuse_from`` copies a finished run whose config
+hash equals the new run's (what the built-in bench sweeps set)."""
+
+from __future__ import annotations
+
+import json
+
+from omegaconf import OmegaConf
+
+from dofnerf.config import compose, config_hash
+from dofnerf.lit.run import METRICS_FILE, find_finished_twin, resolve_run_dir, train_run
+
+
+def _cfg(tmp_path, *extra):
+    return compose(["profile=smoke", f"output_root={tmp_path / 'runs'}", "trainer.enable_progress_bar=false", *extra])
+
+
+def _fake_finished(folder, cfg):
+    (folder / "renders").mkdir(parents=True)
+    (folder / "renders" / "test_000.png").write_bytes(b"png")
+    (folder / "checkpoints").mkdir()
+    (folder / "checkpoints" / "last.ckpt").write_bytes(b"ckpt")
+    metrics = {"status": "finished", "identity": {"config_hash": config_hash(cfg), "run_dir": str(folder)},
+               "metrics": {"psnr": 20.0}}
+    (folder / METRICS_FILE).write_text(json.dumps(metrics))
+
+
+def test_hash_ignores_sweep_bookkeeping_but_not_training_keys(tmp_path):
+    plain = _cfg(tmp_path)
+    booked = _cfg(tmp_path, "+report.table=6", f"reuse_from={tmp_path}", "run_name=elsewhere")
+    assert config_hash(plain) == config_hash(booked)
+    assert config_hash(plain) != config_hash(_cfg(tmp_path, "train.lr=1e-3"))
+
+
+def test_reuse_copies_the_twin_instead_of_training(tmp_path):
+    root = tmp_path / "runs" / "sweeps"
+    cfg = _cfg(tmp_path, f"reuse_from={root}")
+    twin = root / "tab3" / "cell"
+    _fake_finished(twin, cfg)
+    other = root / "tab2" / "cell"  # a finished run of another config: never picked
+    _fake_finished(other, _cfg(tmp_path, "train.lr=1e-3"))
+    assert find_finished_twin(cfg, root, resolve_run_dir(cfg)) == twin
+
+    metrics = train_run(cfg)  # would take seconds and write checkpoints if it trained
+
+    run_dir = resolve_run_dir(cfg)
+    assert metrics["reused_from"] == str(twin) and metrics["metrics"]["psnr"] == 20.0
+    saved = json.loads((run_dir / METRICS_FILE).read_text())
+    assert saved["identity"]["run_dir"] == str(run_dir) and saved["reused_from"] == str(twin)
+    assert (run_dir / "renders" / "test_000.png").read_bytes() == b"png"
+    assert not (run_dir / "checkpoints").exists()  # checkpoints are not copied
+    assert (run_dir / ".hydra" / "config.yaml").is_file()  # dofnerf-eval / -render can load the cell
+    assert OmegaConf.load(run_dir / ".hydra" / "config.yaml").data.scene == cfg.data.scene
+
+
+def test_unfinished_unreadable_or_absent_runs_are_never_reused(tmp_path):
+    root = tmp_path / "runs" / "sweeps"
+    cfg = _cfg(tmp_path, f"reuse_from={root}")
+    stopped = root / "tab3" / "cell"
+    stopped.mkdir(parents=True)
+    (stopped / METRICS_FILE).write_text(json.dumps({"status": "stopped", "identity": {"config_hash": config_hash(cfg)}}))
+    (root / "tab3" / "broken").mkdir()
+    (root / "tab3" / "broken" / METRICS_FILE).write_text("{not json")
+    assert find_finished_twin(cfg, root, resolve_run_dir(cfg)) is None
+    assert find_finished_twin(cfg, tmp_path / "absent", resolve_run_dir(cfg)) is None
