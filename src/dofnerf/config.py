@@ -199,4 +199,5 @@ def validate_train_config(cfg: DictConfig) -> None:
         require_choice(cfg, "lens.init", ["data", "constant"])
         require_choice(cfg, "lens.aperture_param", ["log", "softplus"])
         require_positive_float(cfg, "lens.init_in_focus_tolerance", allow_zero=True)
+        require_positive_float(cfg, "lens.init_in_focus_max_radius_px", allow_zero=True)
         require_positive_int(cfg, "lens.init_patches")

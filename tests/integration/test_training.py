@@ -131,6 +131,18 @@ def test_in_focus_images_train_on_rays_in_the_joint_phase(tmp_path):
     assert blurred["lens"]["summary"]["in_focus_ray_steps"] == 0  # defocused images keep their patches
 
 
+def test_lens_init_sub_pixel_blur_counts_as_in_focus(tmp_path):
+    """lens.init_in_focus_max_radius_px: a best blur whose largest radius is under the threshold is
+    noise smoothing, K = 0 (here a threshold no blur reaches: every image in focus; 0: rule off)."""
+    metrics, _ = _train(tmp_path / "on", "lens.init_in_focus_max_radius_px=1e6")
+    init = metrics["lens"]["init"]
+    assert init and all(row["K"] == 0.0 and row["best_blur_max_radius_px"] >= 0 for row in init.values())
+    assert metrics["lens"]["summary"]["in_focus_ray_steps"] == 12 - 6
+    off, _ = _train(tmp_path / "off", "lens.init=constant", "lens.init_K=8", "lens.init_in_focus_max_radius_px=1e6")
+    assert off["lens"]["init"] is None  # constant init: no search, no in-focus decision
+    assert off["lens"]["summary"]["in_focus_ray_steps"] == 0
+
+
 def test_all_in_focus_dof_trains_the_field_exactly_as_nerf(tmp_path):
     """Table 5's property by construction: when every training image is found in focus, DoF-NeRF's
     field gets NeRF's batches and updates (same seed), so the two fields end bit-identical."""

@@ -429,6 +429,7 @@ class DofNerfModule(L.LightningModule):
         units = self.cfg["method"]["units"]
         chunk = int(self.cfg.get("eval", {}).get("chunk_rays", 8192))
         tolerance = float(self.cfg["lens"].get("init_in_focus_tolerance", 0.0))
+        max_in_focus_radius = float(self.cfg["lens"].get("init_in_focus_max_radius_px", 0.0))
         refine = bool(self.cfg["lens"].get("init_refine", False))
         probe_patches = int(self.cfg["lens"].get("init_patches", 4))
         report = {}
@@ -462,10 +463,14 @@ class DofNerfModule(L.LightningModule):
                 F_fine = refined_focus_candidates(best_focus, F_c)
                 best_K, best_focus, fine = grid_search_lens(sharp, disparity, observed, K_fine, F_fine, gamma=gamma)
                 best_mse = min(best_mse, float(fine.min()))
+            best_radius = float((best_K * (disparity - best_focus)).abs().max())
+            if best_K > 0 and best_radius < max_in_focus_radius:
+                best_K = 0.0  # a blur under a pixel smooths the field's noise; it is not defocus
             ids.append(index)
             found_K.append(best_K)
             found_focus.append(best_focus)
-            report[int(index)] = {"K": best_K, "focus_disparity": best_focus, "mse": best_mse, "mse_sharp": sharp_mse}
+            report[int(index)] = {"K": best_K, "focus_disparity": best_focus, "mse": best_mse, "mse_sharp": sharp_mse,
+                                  "best_blur_max_radius_px": best_radius}
         self.backbone.train(was_training)
         index_t = torch.tensor(ids, device=self.lens.raw_K.device)
         self.lens.set_values(

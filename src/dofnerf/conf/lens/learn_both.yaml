@@ -2,7 +2,8 @@
 learn_aperture: true
 learn_focus: true
 init: data              # data: per-image grid search at the start of the joint phase | constant
-init_in_focus_tolerance: 0.02  # data init: K = 0 when the unblurred field's MSE is within this (relative) of the best blur
+init_in_focus_tolerance: 0.02  # data init: K = 0 when the unblurred field's MSE is within this (relative) of the best blur; 0 = off
+init_in_focus_max_radius_px: 0.0  # data init: also K = 0 when the best blur's largest radius over the probed patches is below this (px); 0 = off
 init_refine: true       # data init: a second, finer K ladder around the first pass's best
 init_patches: 12        # data init: patches per image (train.patch_size, on a grid over the image)
 init_K: 0.5             # constant init (paper: 0.5), pixels per unit disparity (physical units)
