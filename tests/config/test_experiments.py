@@ -60,6 +60,8 @@ def test_experiment_composes(name):
     OmegaConf.to_container(OmegaConf.create(plain), resolve=True)  # every interpolation resolves
     assert str(cfg.hydra.run.dir).startswith("runs/")  # the run folder resolves too
     suite = name.split("/")[0]
+    if "dsnerf" in name:  # DS-NeRF's depth loss needs sparse points from the data layer
+        assert cfg.data.sparse_points == ("colmap" if suite == "paper" else "groundtruth")
     if suite == "paper":
         assert cfg.hydra.runtime.choices.profile == "paper"
         assert cfg.data.kind == "folder" and cfg.data.factor == 8 and cfg.data.holdout == 8

@@ -1,6 +1,7 @@
 # @package _global_
 # The built-in benchmark tables (conf/sweep/bench, `make tables`): profile cpu at half length, so that
-# the five tables (20 distinct cells) finish in well under 45 minutes on 2 CPU cores. Backbone sizes
+# the five tables (20 distinct cells) finish in under 45 minutes on 2 CPU cores (about 39 min measured,
+# docs/benchmarks.md; DoF-NeRF's gain needs the cpu length). Backbone sizes
 # are those of cpu (backbone_profile/<backbone>_bench.yaml includes <backbone>_cpu.yaml).
 defaults:
   - cpu

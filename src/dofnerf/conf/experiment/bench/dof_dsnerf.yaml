@@ -5,3 +5,6 @@ defaults:
   - bench/dof
   - override /backbone: dsnerf
   - _self_
+
+data:
+  sparse_points: groundtruth   # the built-in scenes' depth maps, projected to sparse points (DS-NeRF's depth loss)

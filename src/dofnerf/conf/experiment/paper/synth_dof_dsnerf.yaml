@@ -6,3 +6,6 @@ defaults:
   - paper/synth_dof
   - override /backbone: dsnerf
   - _self_
+
+data:
+  sparse_points: colmap   # sparse_points.npz in each scene folder (dofnerf-colmap writes it)
