@@ -220,3 +220,20 @@ def test_main_job_prints_the_comparison_table(tmp_path):
     lines = [line for line in out.splitlines() if line.startswith(("nerf ", "dof "))]
     assert len(lines) == 2 and all("renders" in line for line in lines)
     assert "DoF-NeRF gain:" in out
+
+
+def test_run_config_without_aperture_param_loads_as_softplus(tmp_path):
+    """Runs saved before lens.aperture_param existed were trained with softplus: eval / render of such
+    a run must read its raw_K as softplus, not as the new default's log."""
+    from dofnerf.config import plain_config
+    from dofnerf.data.from_config import load_scene_from_config
+    from dofnerf.lit.module import DofNerfModule
+    from dofnerf.lit.run import scene_info_for
+
+    cfg = compose(smoke_overrides(tmp_path))
+    plain = plain_config(cfg, skip=("hydra", "run_name"))
+    assert plain["lens"]["aperture_param"] == "log"  # the current default
+    del plain["lens"]["aperture_param"]
+    scene = load_scene_from_config(cfg.data)
+    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
+    assert module.lens.aperture_param == "softplus"

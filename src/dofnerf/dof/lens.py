@@ -11,7 +11,7 @@ finite and recoverable.
   is drawn (every N-th joint step for N training images). Under softplus one Adam step moves K by about
   ``lens.lr`` in absolute terms, so a K that starts at 5 needs hundreds of its own steps to reach 18; in
   log space a step moves K by about ``lens.lr`` *relative* to its value, the same on any scene scale
-  (measured on the default scene: docs/benchmarks.md, "lens parametrisation").
+  (docs/method.md, "Lens parametrisation"; figures in docs/benchmarks.md).
 
 Units ("physical", the default): K in pixels of signed CoC radius per unit of working-unit inverse
 depth, so that the defocus radius is ``S = K * (disparity - focus_disparity)`` with disparity the metric

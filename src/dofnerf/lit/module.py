@@ -89,7 +89,8 @@ class DofNerfModule(L.LightningModule):
                 learn_aperture=bool(lens_cfg["learn_aperture"]),
                 learn_focus=bool(lens_cfg["learn_focus"]),
                 k_factor=k_factor_for_units(method["units"]),
-                aperture_param=str(lens_cfg.get("aperture_param", "log")),
+                # runs saved before the key existed were trained with softplus (their raw_K is softplus's)
+                aperture_param=str(lens_cfg.get("aperture_param", "softplus")),
             )
             self.head = ScatterHead(
                 gamma=float(method["gamma"]),
@@ -105,7 +106,6 @@ class DofNerfModule(L.LightningModule):
         self.scatter_skipped = 0
         self.scatter_ran = 0
         self.in_focus_ray_steps = 0
-        self.cost_probe: dict[str, float] = {}
         self.lens_init_report: Optional[dict] = None
         self._probe_inputs = None
 
@@ -291,13 +291,11 @@ class DofNerfModule(L.LightningModule):
         method = self.cfg["method"]
         if self.lens is None or not bool(method.get("in_focus_images_as_rays", False)):
             return None
-        with torch.no_grad():
-            train_ids = self.datamodule.scene.train_ids.to(self.lens.raw_focus.device)
-            bound = self.max_radius_px()[train_ids]
-            in_focus = train_ids[bound < float(method["in_focus_radius_px"])]
+        train_ids = self.datamodule.scene.train_ids.to(torch.int64)  # CPU, as max_radius_px and the samplers
+        in_focus = train_ids[self.max_radius_px()[train_ids] < float(method["in_focus_radius_px"])]
         if not bool((in_focus == image_index).any()):
             return None
-        return in_focus.cpu()
+        return in_focus
 
     def _lens_only_patch_loss(self, batch: dict, device: torch.device) -> Tensor:
         """MSE of an in-focus image's scattered patch with the field detached: a gradient for that
@@ -318,7 +316,7 @@ class DofNerfModule(L.LightningModule):
         if info.ndc:
             lo, hi = 0.0, 1.0 / float(info.ndc_near)
         else:
-            lo, hi = 1.0 / max(float(info.far), 1e-12), 1.0 / max(float(info.near), 1e-12)
+            lo, hi = 1.0 / float(info.far), 1.0 / float(info.near)  # the loaders reject bounds <= 0
         bounds = lens_disparity(torch.tensor([lo, hi]), units=self.head.units, ndc_near=float(info.ndc_near))
         focus = self.lens.focus_disparity().float().cpu()
         reach = torch.maximum((focus - bounds.min()).abs(), (bounds.max() - focus).abs())
@@ -462,7 +460,7 @@ class DofNerfModule(L.LightningModule):
                 K_fine = refined_K_candidates(best_K)
                 F_fine = refined_focus_candidates(best_focus, F_c)
                 best_K, best_focus, fine = grid_search_lens(sharp, disparity, observed, K_fine, F_fine, gamma=gamma)
-                best_mse = min(best_mse, float(fine.min()))
+                best_mse = float(fine.min())  # the chosen pair's MSE
             best_radius = float((best_K * (disparity - best_focus)).abs().max())
             if best_K > 0 and best_radius < max_in_focus_radius:
                 best_K = 0.0  # a blur under a pixel smooths the field's noise; it is not defocus
