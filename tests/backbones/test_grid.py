@@ -19,7 +19,7 @@ from dofnerf.backbones.grid.field import (
     triplane_features_reference,
     upsample_plane,
 )
-from dofnerf.backbones.grid.model import DEFAULT_LRS, GridBackbone
+from dofnerf.backbones.grid.model import DEFAULT_LRS, GridBackbone, padded_weights
 from dofnerf.backbones.grid.occupancy import OccupancyGrid, cell_indices, cell_indices_reference
 from dofnerf.backbones.grid.proposal import (
     INTERLEVEL_EPS,
@@ -35,11 +35,12 @@ TINY = dict(
     resolutions=[9, 17],
     base_resolution=5,
     upsample_steps=[5, 10],
-    num_features=4,
+    density_features=4,
+    appearance_features=4,
+    density_hidden=8,
     hidden=16,
-    geo_features=7,
     dir_freqs=1,
-    num_proposal_samples=16,
+    num_coarse_samples=16,
     num_samples=8,
     proposal_resolution=9,
     proposal_features=4,
@@ -199,8 +200,11 @@ def test_shapes_dtypes_and_stats():
         assert out.extras["weights"].shape == (33, 8)
         assert out.extras["proposal_weights"].shape == (33, 16)
         assert isinstance(out.stats["field_evals_per_ray"], float)
-        assert 0 < out.stats["field_evals_per_ray"] <= 8
-        assert out.stats["color_evals_per_ray"] <= out.stats["field_evals_per_ray"]
+        assert 0 < out.stats["fine_evals_per_ray"] <= 8 and 0 < out.stats["sampler_evals_per_ray"] <= 16
+        assert out.stats["field_evals_per_ray"] == pytest.approx(
+            out.stats["fine_evals_per_ray"] + out.stats["sampler_evals_per_ray"]
+        )
+        assert out.stats["color_evals_per_ray"] <= out.stats["fine_evals_per_ray"]
     chunked = model.render_rays_chunked(rays, chunk=10)
     assert torch.allclose(chunked.rgb, model(rays, training=False).rgb, atol=1e-6)
 
@@ -222,6 +226,7 @@ def test_empty_space_is_finite():
     model = tiny()
     with torch.no_grad():
         model.decoder.density_net[2].bias[0] = -40.0  # density ~ 4e-18 everywhere
+        model.proposal.head[2].bias[0] = -40.0
     rays = random_rays(16)
     out = model(rays, training=True)
     assert torch.allclose(out.acc, torch.zeros(16), atol=1e-6)
@@ -232,7 +237,7 @@ def test_empty_space_is_finite():
     model.zero_grad()
     model.occupancy.occupied.zero_()
     out = model(rays, training=True)
-    assert out.stats["field_evals_per_ray"] == 0.0 and out.stats["proposal_evals_per_ray"] == 0.0
+    assert out.stats["field_evals_per_ray"] == 0.0 and out.stats["sampler_evals_per_ray"] == 0.0
     assert torch.equal(out.acc, torch.zeros(16)) and torch.isfinite(out.disparity).all()
     total_loss(model, out).backward()
     assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
@@ -267,7 +272,8 @@ def test_model_upsample_preserves_render_and_optimizer_keeps_working():
         opt.step()
     before = model(rays, training=False)
     model.on_train_step(5)  # level 1 -> 2 (upsample_steps=[5, 10]; no occupancy update yet)
-    assert int(model.field.level) == model.initial_level + 1
+    assert model.level == model.initial_level + 1
+    assert all(int(field.level) == model.level for field in model.fields)
     after = model(rays, training=False)
     assert torch.allclose(before.rgb, after.rgb, atol=1e-5)
     assert torch.allclose(before.disparity, after.disparity, atol=1e-5)
@@ -296,11 +302,12 @@ def _make_slab(field: TriPlaneField, density_net: torch.nn.Sequential) -> None:
         density_net[2].bias[0] = -12.0
 
 
-def _slab_model() -> GridBackbone:
-    """A tiny model (main field and proposal) with density only in the slab |z| < 0.25."""
-    model = tiny(upsample_steps=[], occupancy_resolution=16)
-    _make_slab(model.field, model.decoder.density_net)
-    _make_slab(model.proposal.field, model.proposal.head)
+def _slab_model(**overrides) -> GridBackbone:
+    """A tiny model (main density field and proposal) with density only in the slab |z| < 0.25."""
+    model = tiny(upsample_steps=[], occupancy_resolution=16, **overrides)
+    _make_slab(model.density_field, model.decoder.density_net)
+    if model.proposal is not None:
+        _make_slab(model.proposal.field, model.proposal.head)
     return model
 
 
@@ -314,8 +321,8 @@ def test_occupancy_skipping_reduces_evaluations_without_changing_the_image():
         model.occupancy.update(model.density)
     assert 0.0 < model.occupancy.occupied_fraction() < 0.5
     sparse = model(rays, training=False)
-    assert sparse.stats["proposal_evals_per_ray"] < 0.6 * dense.stats["proposal_evals_per_ray"]
-    assert sparse.stats["field_evals_per_ray"] < dense.stats["field_evals_per_ray"]
+    assert sparse.stats["sampler_evals_per_ray"] < 0.6 * dense.stats["sampler_evals_per_ray"]
+    assert sparse.stats["fine_evals_per_ray"] < dense.stats["fine_evals_per_ray"]
     assert (dense.acc > 0.99).all() and (sparse.acc > 0.99).all()
     assert (sparse.rgb - dense.rgb).abs().max() < 0.05
     assert (sparse.disparity - dense.disparity).abs().mean() < 0.02
@@ -338,12 +345,53 @@ def test_param_groups_and_default_lrs():
     assert set(groups) == set(model.default_lrs()) == set(DEFAULT_LRS)
     ids = [id(p) for ps in groups.values() for p in ps]
     assert len(ids) == len(set(ids)) == len(list(model.parameters()))
+    field_sampled = tiny(sampler="field")
+    assert field_sampled.proposal is None and set(field_sampled.param_groups()) == {"field", "decoder"}
+    ids = [id(p) for ps in field_sampled.param_groups().values() for p in ps]
+    assert len(ids) == len(set(ids)) == len(list(field_sampled.parameters()))
+
+
+def test_padded_weights_spread_a_fraction_uniformly():
+    weights = torch.tensor([[0.0, 1.0, 0.0, 0.0], [0.2, 0.2, 0.1, 0.0], [0.0, 0.0, 0.0, 0.0]])
+    padded = padded_weights(weights, 0.2)
+    assert torch.allclose(padded.sum(-1), weights.sum(-1))
+    assert torch.allclose(padded[0], torch.tensor([0.05, 0.85, 0.05, 0.05]))
+    assert torch.equal(padded[2], torch.zeros(4))
+    assert torch.equal(padded_weights(weights, 0.0), weights)
+
+
+def test_field_sampler_trains_without_a_proposal_grid():
+    model = tiny(sampler="field", upsample_steps=[])
+    out = model(random_rays(48), training=True)
+    assert "proposal_weights" not in out.extras
+    losses = model.extra_losses(out, {}, step=0)
+    assert set(losses) == {"tv"}
+    total_loss(model, out).backward()
+    for name, params in model.param_groups().items():
+        assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in params), name
+    assert all(torch.isfinite(p.grad).all() for p in model.parameters() if p.grad is not None)
+
+
+@pytest.mark.parametrize("sampler", ["proposal", "field"])
+def test_slab_renders_opaque_with_either_sampler_and_colour_only_where_it_contributes(sampler):
+    model = _slab_model(sampler=sampler)
+    rays = random_rays(100)
+    out = model(rays, training=False)
+    assert (out.acc > 0.99).all()
+    # the sampler puts the main samples in the slab; behind it the weights vanish, so the appearance
+    # field is read at fewer samples than the density field
+    assert out.stats["color_evals_per_ray"] < out.stats["fine_evals_per_ray"]
+    model.min_color_weight = 0.0
+    every = model(rays, training=False)
+    assert every.stats["color_evals_per_ray"] == every.stats["fine_evals_per_ray"]
+    assert (every.rgb - out.rgb).abs().max() < 0.01
 
 
 @pytest.mark.parametrize(
     "key,value",
     [("resolutions", [10]), ("num_samples", 0), ("density_activation", "exp"),
-     ("occupancy_alpha_threshold", 1.5), ("upsample_steps", [1, 2, 3, 4]), ("tv_weight", -1.0)],
+     ("occupancy_alpha_threshold", 1.5), ("upsample_steps", [1, 2, 3, 4]), ("tv_weight", -1.0),
+     ("sampler", "nope"), ("pdf_padding", 1.0), ("density_hidden", -1), ("appearance_features", True)],
 )
 def test_config_errors_name_the_key(key, value):
     with pytest.raises(ConfigError, match=f"backbone.{key}"):
@@ -363,7 +411,8 @@ def test_tiny_grid_overfits_a_few_rays_in_400_steps():
     torch.manual_seed(0)
     scene = fitcheck.make_scene(height=12, width=16, grid=1)
     model = GridBackbone(scene_info=scene_info(1), **{**TINY, "upsample_steps": [], "resolutions": [17, 33],
-                                                       "num_features": 8, "hidden": 32})
+                                                       "density_features": 8, "appearance_features": 8,
+                                                       "hidden": 32})
     opt = fitcheck.make_optimizer(model, lr_scale=3.0)
     for step in range(400):
         model.on_train_step(step)
@@ -383,6 +432,18 @@ def test_fitcheck_scene_is_consistent():
     assert math.isfinite(fitcheck.psnr(scene.rgb, scene.rgb * 0.5))
 
 
+def test_fitcheck_fits_a_built_in_scene_and_scores_every_test_view():
+    scene = fitcheck.builtin_scene("cards")
+    assert scene.height == 96 and scene.width == 128 and scene.num_views == 24
+    assert len(scene.rays) == scene.rgb.shape[0] == 24 * 96 * 128
+    assert len(scene.held_out()) == 3 and scene.held_out()[0] == scene.test_view
+    torch.manual_seed(0)
+    model = GridBackbone(scene_info=scene_info(scene.num_views), **TINY)
+    history = fitcheck.fit(model, scene, steps=4, batch=64, eval_every=4, log=lambda _: None, lr_decay=0.1)
+    assert [h["step"] for h in history] == [0, 4] and all(math.isfinite(h["psnr"]) for h in history)
+    assert fitcheck._value("field") == "field" and fitcheck._value("[33, 65]") == [33, 65]
+
+
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
 def test_cuda_matches_cpu():
     model = tiny()
@@ -394,3 +455,27 @@ def test_cuda_matches_cpu():
     gpu = gpu_model(rays.to("cuda"), training=False)
     assert torch.allclose(gpu.rgb.cpu(), cpu.rgb, atol=1e-4)
     assert all(torch.isfinite(p.grad).all() for p in gpu_model.parameters() if p.grad is not None)
+
+
+# -- the framework's contract and a real training run ---------------------------------------------
+
+
+@pytest.mark.parametrize("sampler", ["proposal", "field"])
+def test_grid_passes_the_backbone_contract(sampler):
+    from dofnerf.testing import check_backbone
+
+    report = check_backbone(lambda info: GridBackbone(scene_info=info, **{**TINY, "sampler": sampler}))
+    assert report["train"]["after"] < report["train"]["before"]
+    assert report["train_dof"]["after"] < report["train_dof"]["before"]
+
+
+def test_grid_trains_through_both_phases_with_the_dof_plug_in(tmp_path):
+    from dofnerf.config import compose
+    from dofnerf.lit.run import train_run
+    from tests.integration.conftest import smoke_overrides
+
+    metrics = train_run(compose(smoke_overrides(tmp_path, "backbone=grid")))
+    assert metrics["status"] == "finished" and metrics["identity"]["backbone"] == "grid"
+    assert metrics["timing_ms"]["pretrain_step_ms"] > 0 and metrics["timing_ms"]["joint_step_ms"] > 0
+    assert 0 < metrics["field_evals_per_ray"] and all(0 < v["psnr"] < 100 for v in metrics["views"])
+    assert metrics["curve"][-1]["psnr"] != metrics["curve"][0]["psnr"]

@@ -2,6 +2,7 @@
 
     python -m dofnerf.backbones.grid.fitcheck --steps 1500 --threads 2
     python -m dofnerf.backbones.grid.fitcheck --bench --threads 2
+    python -m dofnerf.backbones.grid.fitcheck --scene cards --steps 400 --lr-decay 0.1 --set sampler=field
 
 The scene: a few axis-aligned textured rectangles at different depths in front of a textured
 background wall, seen by a small grid of forward-facing pinhole cameras (NDC rays from
@@ -9,6 +10,8 @@ background wall, seen by a small grid of forward-facing pinhole cameras (NDC ray
 random rays of the training views with Adam (one group per ``param_groups()`` entry, lr from
 ``default_lrs()``) and prints held-out-view PSNR against training wall time (evaluation excluded).
 ``--bench`` prints forward+backward milliseconds for 1024 rays and a 48x48 patch (2304 rays).
+``--scene NAME`` fits a built-in scene instead (its training images, blurred as generated; PSNR is the
+mean over its all-in-focus test views): the quick loop behind the grid ablations in docs/backbones.md.
 """
 
 from __future__ import annotations
@@ -65,6 +68,11 @@ class SyntheticScene:
     width: int
     num_views: int
     test_view: int
+    #: every held-out view (PSNR is their mean); the synthetic scene has one, ``test_view``
+    test_views: tuple[int, ...] = ()
+
+    def held_out(self) -> tuple[int, ...]:
+        return self.test_views or (self.test_view,)
 
     def view_slice(self, v: int) -> slice:
         hw = self.height * self.width
@@ -92,13 +100,28 @@ def make_scene(height: int = 96, width: int = 128, grid: int = 3, baseline: floa
     return SyntheticScene(Rays.cat(parts), torch.cat(colours), height, width, view, test_view=view // 2)
 
 
+def builtin_scene(name: str, train_mix: str = "alternate") -> SyntheticScene:
+    """A built-in benchmark scene (``dofnerf-scene list=true``) in the fit-check layout, NDC rays."""
+    from dofnerf.data.from_config import load_scene_from_config
+    from dofnerf.data.rays import image_rays
+
+    data = {"kind": "builtin", "scene": name, "width": 128, "height": 96, "num_views": 24,
+            "train_mix": train_mix, "ndc": True}
+    scene = load_scene_from_config(data)
+    views = range(scene.images.shape[0])
+    rays = Rays.cat([image_rays(scene, v) for v in views])
+    test = tuple(int(i) for i in scene.test_ids)
+    return SyntheticScene(rays, scene.images.reshape(-1, 3), scene.height, scene.width, len(views),
+                          test_view=test[0], test_views=test)
+
+
 def ndc_scene_info(num_images: int) -> SceneInfo:
     return SceneInfo(ndc=True, near=0.0, far=1.0, ndc_near=1.0,
                      scene_bbox=((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)), num_images=num_images)
 
 
 def psnr(a: Tensor, b: Tensor) -> float:
-    mse = float((a - b).square().mean())
+    mse = float((a.detach() - b.detach()).square().mean())
     return -10.0 * math.log10(max(mse, 1e-12))
 
 
@@ -109,31 +132,47 @@ def make_optimizer(model: GridBackbone, lr_scale: float = 1.0) -> torch.optim.Op
     return torch.optim.Adam(groups, betas=(0.9, 0.99), eps=1e-15)
 
 
+def held_out_psnr(model: GridBackbone, scene: SyntheticScene) -> tuple[float, dict]:
+    """Mean PSNR over the held-out views and the stats of the last one."""
+    values = []
+    for v in scene.held_out():
+        out = model.render_rays_chunked(scene.rays[scene.view_slice(v)], chunk=8192)
+        values.append(psnr(out.rgb, scene.rgb[scene.view_slice(v)]))
+    return sum(values) / len(values), out.stats
+
+
 def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval_every: int,
-        seed: int = 0, log=print, lr_scale: float = 1.0) -> list[dict]:
-    """Train on random rays of the training views; returns the (step, seconds, psnr, stats) log."""
+        seed: int = 0, log=print, lr_scale: float = 1.0, lr_decay: float = 1.0) -> list[dict]:
+    """Train on random rays of the training views; returns the (step, seconds, psnr, stats) log.
+
+    ``lr_decay``: every rate falls exponentially to this fraction of itself by the last step.
+    """
     gen = torch.Generator().manual_seed(seed)
-    test = scene.view_slice(scene.test_view)
+    held_out = scene.held_out()
     train_idx = torch.cat([torch.arange(scene.rgb.shape[0])[scene.view_slice(v)]
-                           for v in range(scene.num_views) if v != scene.test_view])
+                           for v in range(scene.num_views) if v not in held_out])
     opt = make_optimizer(model, lr_scale)
+    base_lrs = [g["lr"] for g in opt.param_groups]
     history, train_s, cpu_s, train_mse = [], 0.0, 0.0, []
     for step in range(steps + 1):
         if step % eval_every == 0 or step == steps:
-            out = model.render_rays_chunked(scene.rays[test], chunk=8192)
+            held_psnr, stats = held_out_psnr(model, scene)
             mse = sum(train_mse) / max(len(train_mse), 1)
             train_psnr = -10.0 * math.log10(max(mse, 1e-12)) if train_mse else float("nan")
             train_mse.clear()
             rec = {"step": step, "train_s": round(train_s, 2), "cpu_s": round(cpu_s, 2),
-                   "psnr": round(psnr(out.rgb, scene.rgb[test]), 2), "train_psnr": round(train_psnr, 2),
-                   "field_evals_per_ray": round(out.stats["field_evals_per_ray"], 1),
-                   "color_evals_per_ray": round(out.stats["color_evals_per_ray"], 1),
-                   "occupied": round(out.stats["occupied_fraction"], 3)}
+                   "psnr": round(held_psnr, 2), "train_psnr": round(train_psnr, 2),
+                   "field_evals_per_ray": round(stats["field_evals_per_ray"], 1),
+                   "fine_evals_per_ray": round(stats["fine_evals_per_ray"], 1),
+                   "color_evals_per_ray": round(stats["color_evals_per_ray"], 1),
+                   "occupied": round(stats["occupied_fraction"], 3)}
             history.append(rec)
             log(json.dumps(rec))
         if step == steps:
             break
         t0, c0 = time.perf_counter(), time.process_time()
+        for group, base in zip(opt.param_groups, base_lrs):
+            group["lr"] = base * lr_decay ** (step / max(steps, 1))
         model.on_train_step(step)
         sel = train_idx[torch.randint(len(train_idx), (batch,), generator=gen)]
         out = model(scene.rays[sel], training=True)
@@ -152,7 +191,8 @@ def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval
 def bench(model: GridBackbone, scene: SyntheticScene, repeats: int = 10) -> dict:
     """Median forward+backward ms for 1024 random rays and a 48x48 patch (2304 rays)."""
     res = {}
-    model.field.set_level(model.field.max_level)  # time the final (most expensive) resolution
+    for field in model.fields:  # time the final (most expensive) resolution
+        field.set_level(field.max_level)
     hw = scene.height * scene.width
     for name, n in (("rays_1024", 1024), ("patch_48x48", 2304)):
         times = []
@@ -188,19 +228,31 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--lr-scale", type=float, default=1.0, help="multiplies every default_lrs() entry")
+    ap.add_argument("--lr-decay", type=float, default=1.0, help="final fraction of every rate (exponential)")
+    ap.add_argument("--scene", default=None, help="fit this built-in scene instead of the synthetic one")
+    ap.add_argument("--train-mix", default="alternate", help="with --scene: alternate | f4_obj | f4_bak | f11")
     ap.add_argument("--bench", action="store_true", help="time forward+backward instead of fitting")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="constructor overrides, values as JSON (e.g. num_samples=24)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     torch.manual_seed(args.seed)
-    kwargs = {k: json.loads(v) for k, v in (s.split("=", 1) for s in args.set)}
-    scene = make_scene()
+    kwargs = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
+    scene = builtin_scene(args.scene, args.train_mix) if args.scene else make_scene()
     model = GridBackbone(scene_info=ndc_scene_info(scene.num_views), **kwargs)
     if args.bench:
         print(json.dumps(bench(model, scene)))
         return
-    fit(model, scene, args.steps, args.batch, args.eval_every, seed=args.seed, lr_scale=args.lr_scale)
+    fit(model, scene, args.steps, args.batch, args.eval_every, seed=args.seed, lr_scale=args.lr_scale,
+        lr_decay=args.lr_decay)
+
+
+def _value(text: str):
+    """A --set value: JSON where it parses (numbers, lists, true), else the bare string (sampler=field)."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
 
 
 if __name__ == "__main__":

@@ -1,18 +1,26 @@
-"""The fast grid backbone: tri-plane field + occupancy grid + proposal sampler, pure PyTorch.
+"""The fast grid backbone: tri-plane fields + occupancy grid + importance sampler, pure PyTorch.
 
-Per batch of rays (see docs/backbones.md for the design and the figures):
+Two factorised tri-plane fields (:class:`~dofnerf.backbones.grid.field.TriPlaneField`) share one
+coarse-to-fine schedule: a *density* field with few channels, read at every sample, and an
+*appearance* field with more channels, read only where a sample contributes (TensoRF's split). Per
+batch of rays (docs/backbones.md has the design and the figures):
 
-1. proposal: ``num_proposal_samples`` stratified intervals on [near, far]; the tiny density-only
-   proposal grid is evaluated at their midpoints that lie in occupied cells (others: density 0);
-2. main samples: ``num_samples`` intervals drawn by inverse-CDF sampling of the proposal's weights;
-3. skipping: a main sample is sent to the field only if its cell is occupied and the proposal puts at
-   least ``min_proposal_weight`` of weight on it; its colour decoder runs only where the main
-   compositing weight is at least ``min_color_weight``;
-4. compositing with ``dofnerf.ops.volume``; the interlevel loss trains the proposal against the main
-   weights, plane TV regularises both grids.
+1. sampler pass: ``num_coarse_samples`` stratified intervals on [near, far]. Their density comes from a
+   tiny density-only proposal grid trained with the interlevel loss (``sampler: proposal``, the
+   default; mip-NeRF 360) or from the main density field itself, forward only, without gradient
+   (``sampler: field``: no second grid, about 1 dB worse on the built-in scene, docs/backbones.md).
+   Midpoints in unoccupied cells get density 0 without a lookup;
+2. main samples: ``num_samples`` intervals drawn by inverse-CDF sampling of the sampler's weights, a
+   fraction ``pdf_padding`` of each ray's mass spread uniformly so that every depth keeps being explored;
+3. skipping: a main sample is sent to the density field only if its cell is occupied and the sampler
+   puts at least ``min_proposal_weight`` of weight on it; the appearance field and colour decoder run
+   only where the main compositing weight is at least ``min_color_weight``;
+4. compositing with ``dofnerf.ops.volume``; plane TV regularises the grids (and the interlevel loss
+   trains the proposal grid when there is one).
 
-``stats['field_evals_per_ray']`` counts the main-field (grid lookup + density decoder) evaluations
-actually made per ray, averaged over the batch.
+Figures per ray in ``stats``: ``sampler_evals_per_ray`` (sampler-pass density lookups),
+``fine_evals_per_ray`` (main samples with gradient), ``field_evals_per_ray`` (their sum: every density
+evaluation made, comparable with NeRF's coarse + fine count) and ``color_evals_per_ray``.
 """
 
 from __future__ import annotations
@@ -43,37 +51,62 @@ from dofnerf.ops.volume import (
 )
 
 #: Default learning rates per parameter group (Adam), used by the optimiser when the config does not
-#: set ``optim.lr.<group>``. Grids take a much higher rate than MLPs (TensoRF / K-Planes practice).
-#: Tuned with ``python -m dofnerf.backbones.grid.fitcheck`` (2e-2 / 5e-3 plateaued near 20 dB there).
-DEFAULT_LRS: dict[str, float] = {"field": 6e-3, "decoder": 1.5e-3, "proposal": 6e-3}
+#: set ``train.group_lr.<group>``. Grids take a much higher rate than MLPs (TensoRF / K-Planes practice).
+#: Tuned on the built-in default scene (docs/benchmarks.md, "Grid backbone").
+DEFAULT_LRS: dict[str, float] = {"field": 1.8e-2, "decoder": 3e-3, "proposal": 1.8e-2}
+
+#: The samplers of step 1 (see the module docstring).
+SAMPLERS = ("field", "proposal")
 
 
 class GridDecoder(nn.Module):
-    """Small MLP decoder: features -> (raw density, geometry code) and (code, dir enc) -> rgb."""
+    """Two small heads: density features -> raw density; appearance features + view dir -> rgb.
 
-    def __init__(self, in_dim: int, dir_dim: int, hidden: int, geo_features: int) -> None:
+    Args:
+        density_dim, appearance_dim, dir_dim: input widths.
+        density_hidden: hidden width of the density head (0: one linear layer).
+        hidden: hidden width of the colour head.
+    """
+
+    def __init__(self, density_dim: int, appearance_dim: int, dir_dim: int, density_hidden: int, hidden: int) -> None:
         super().__init__()
-        self.density_net = nn.Sequential(
-            nn.Linear(in_dim, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 1 + geo_features)
-        )
+        if density_hidden > 0:
+            self.density_net = nn.Sequential(
+                nn.Linear(density_dim, density_hidden), nn.ReLU(inplace=True), nn.Linear(density_hidden, 1)
+            )
+        else:
+            self.density_net = nn.Sequential(nn.Linear(density_dim, 1))
         self.color_net = nn.Sequential(
-            nn.Linear(geo_features + dir_dim, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 3)
+            nn.Linear(appearance_dim + dir_dim, hidden), nn.ReLU(inplace=True), nn.Linear(hidden, 3)
         )
 
-    def density(self, features: Tensor) -> tuple[Tensor, Tensor]:
-        """(K, F) -> raw density (K,), geometry code (K, G)."""
-        out = self.density_net(features)
-        return out[:, 0], out[:, 1:]
+    def density(self, features: Tensor) -> Tensor:
+        """(K, Fd) density features -> (K,) raw density."""
+        return self.density_net(features)[:, 0]
 
-    def color(self, geo: Tensor, dir_enc: Tensor) -> Tensor:
-        """(K, G), (K, D) -> rgb (K, 3) in (0, 1)."""
-        return torch.sigmoid(self.color_net(torch.cat([geo, dir_enc], dim=-1)))
+    def color(self, features: Tensor, dir_enc: Tensor) -> Tensor:
+        """(K, Fa), (K, D) -> rgb (K, 3) in (0, 1)."""
+        return torch.sigmoid(self.color_net(torch.cat([features, dir_enc], dim=-1)))
 
 
 def _scatter_flat(size: int, index: Tensor, values: Tensor) -> Tensor:
     """Zeros of shape (size, *values.shape[1:]) with ``values`` at ``index`` (differentiable)."""
     out = values.new_zeros((size, *values.shape[1:]))
     return out.index_put((index,), values)
+
+
+def padded_weights(weights: Tensor, padding: float) -> Tensor:
+    """Sampling weights with a fraction ``padding`` of each ray's mass spread uniformly over its bins.
+
+    Args:
+        weights: (N, B) non-negative weights.
+        padding: in [0, 1).
+    Returns:
+        (N, B) weights summing to the same total per ray (all-zero rays stay zero: sample_pdf then
+        samples uniformly).
+    """
+    total = weights.sum(dim=-1, keepdim=True)
+    return (1.0 - padding) * weights + padding * total / weights.shape[-1]
 
 
 class GridBackbone(Backbone):
@@ -83,20 +116,24 @@ class GridBackbone(Backbone):
         scene_info: added by the framework (bbox, NDC flag, ndc_near).
         resolutions: final plane resolution of each scale, each ``(base_resolution - 1) * 2**k + 1``.
         base_resolution: plane resolution at the start of the coarse-to-fine schedule.
-        upsample_steps: training steps at which the level goes up by one; the field starts at
+        upsample_steps: training steps at which the level goes up by one; the fields start at
             ``max_level - len(upsample_steps)`` (empty: full resolution from step 0).
-        num_features: feature channels per scale.
-        hidden: decoder width; geo_features: geometry code width; dir_freqs: view-dir frequencies.
+        density_features: channels per scale of the density field (read at every sample).
+        appearance_features: channels per scale of the appearance field (read where samples contribute).
+        density_hidden: hidden width of the density head (0: linear); hidden: colour head width;
+        dir_freqs: view-direction frequencies.
         density_activation: ``relu`` | ``softplus`` | ``trunc_exp``.
-        num_proposal_samples: proposal intervals per ray; num_samples: main intervals per ray.
-        proposal_resolution, proposal_features, proposal_hidden: the proposal grid (fixed resolution).
+        sampler: ``field`` (sampler pass on the density field) | ``proposal`` (a proposal grid).
+        num_coarse_samples: sampler-pass intervals per ray; num_samples: main intervals per ray.
+        pdf_padding: fraction of each ray's sampling mass spread uniformly (exploration), in [0, 1).
+        proposal_resolution, proposal_features, proposal_hidden: the proposal grid (``sampler: proposal``).
         occupancy: whether to use the occupancy grid; occupancy_resolution: its cells per axis;
         occupancy_update_every / occupancy_warmup_steps: update cadence and first update step;
         occupancy_ema_decay, occupancy_alpha_threshold: see :class:`OccupancyGrid`.
-        min_proposal_weight: main samples on which the proposal puts less weight are skipped.
+        min_proposal_weight: main samples on which the sampler puts less weight are skipped.
         min_color_weight: main samples with a smaller compositing weight get no colour evaluation.
-        interlevel_weight: weight of the proposal (interlevel) loss.
-        tv_weight: weight of plane total variation (both grids).
+        interlevel_weight: weight of the proposal (interlevel) loss (``sampler: proposal``).
+        tv_weight: weight of plane total variation (all grids).
         perturb: stratified / random sampling when training.
     """
 
@@ -105,25 +142,28 @@ class GridBackbone(Backbone):
         scene_info: SceneInfo,
         resolutions: Sequence[int] = (65, 129),
         base_resolution: int = 17,
-        upsample_steps: Sequence[int] = (200, 400, 800),
-        num_features: int = 16,
+        upsample_steps: Sequence[int] = (100, 200, 300),
+        density_features: int = 8,
+        appearance_features: int = 16,
+        density_hidden: int = 16,
         hidden: int = 64,
-        geo_features: int = 15,
         dir_freqs: int = 2,
         density_activation: str = "trunc_exp",
-        num_proposal_samples: int = 48,
+        sampler: str = "proposal",
+        num_coarse_samples: int = 32,
         num_samples: int = 24,
+        pdf_padding: float = 0.05,
         proposal_resolution: int = 65,
         proposal_features: int = 8,
         proposal_hidden: int = 16,
         occupancy: bool = True,
         occupancy_resolution: int = 64,
         occupancy_update_every: int = 16,
-        occupancy_warmup_steps: int = 256,
+        occupancy_warmup_steps: int = 128,
         occupancy_ema_decay: float = 0.95,
         occupancy_alpha_threshold: float = 0.01,
         min_proposal_weight: float = 1e-4,
-        min_color_weight: float = 1e-4,
+        min_color_weight: float = 1e-3,
         interlevel_weight: float = 1.0,
         tv_weight: float = 1e-4,
         perturb: bool = True,
@@ -133,9 +173,10 @@ class GridBackbone(Backbone):
         upsample_steps = [int(s) for s in upsample_steps]
         _check_config(
             resolutions=resolutions, base_resolution=base_resolution, upsample_steps=upsample_steps,
-            num_features=num_features, hidden=hidden, geo_features=geo_features, dir_freqs=dir_freqs,
-            density_activation=density_activation, num_proposal_samples=num_proposal_samples,
-            num_samples=num_samples, proposal_resolution=proposal_resolution,
+            density_features=density_features, appearance_features=appearance_features,
+            density_hidden=density_hidden, hidden=hidden, dir_freqs=dir_freqs,
+            density_activation=density_activation, sampler=sampler, num_coarse_samples=num_coarse_samples,
+            num_samples=num_samples, pdf_padding=pdf_padding, proposal_resolution=proposal_resolution,
             proposal_features=proposal_features, proposal_hidden=proposal_hidden,
             occupancy_resolution=occupancy_resolution, occupancy_update_every=occupancy_update_every,
             occupancy_warmup_steps=occupancy_warmup_steps, occupancy_ema_decay=occupancy_ema_decay,
@@ -145,22 +186,31 @@ class GridBackbone(Backbone):
         )
         self.scene_info = scene_info
         bbox = torch.tensor(scene_info.scene_bbox, dtype=torch.float32)
-        self.field = TriPlaneField(resolutions, base_resolution, num_features, bbox)
-        if len(upsample_steps) > self.field.max_level:
+        self.density_field = TriPlaneField(resolutions, base_resolution, int(density_features), bbox)
+        self.appearance_field = TriPlaneField(resolutions, base_resolution, int(appearance_features), bbox)
+        max_level = self.density_field.max_level
+        if len(upsample_steps) > max_level:
             raise ConfigError(
-                f"backbone.upsample_steps={upsample_steps!r}: at most {self.field.max_level} steps for "
+                f"backbone.upsample_steps={upsample_steps!r}: at most {max_level} steps for "
                 f"resolutions {resolutions} from base_resolution {base_resolution}"
             )
         self.upsample_steps = sorted(upsample_steps)
-        self.initial_level = self.field.max_level - len(self.upsample_steps)
-        self.field.set_level(self.initial_level)
+        self.initial_level = max_level - len(self.upsample_steps)
+        for field in self.fields:
+            field.set_level(self.initial_level)
         self.dir_freqs = int(dir_freqs)
         self.decoder = GridDecoder(
-            self.field.output_dim, encoding_dim(3, self.dir_freqs), int(hidden), int(geo_features)
+            self.density_field.output_dim, self.appearance_field.output_dim,
+            encoding_dim(3, self.dir_freqs), int(density_hidden), int(hidden),
         )
-        self.proposal = ProposalNetwork(
-            [int(proposal_resolution)], int(proposal_resolution), int(proposal_features),
-            int(proposal_hidden), bbox, density_activation,
+        self.sampler = str(sampler)
+        self.proposal = (
+            ProposalNetwork(
+                [int(proposal_resolution)], int(proposal_resolution), int(proposal_features),
+                int(proposal_hidden), bbox, density_activation,
+            )
+            if self.sampler == "proposal"
+            else None
         )
         self.use_occupancy = bool(occupancy)
         self.occupancy = OccupancyGrid(
@@ -169,13 +219,24 @@ class GridBackbone(Backbone):
         self.occupancy_update_every = int(occupancy_update_every)
         self.occupancy_warmup_steps = int(occupancy_warmup_steps)
         self.density_activation = density_activation
-        self.num_proposal_samples = int(num_proposal_samples)
+        self.num_coarse_samples = int(num_coarse_samples)
         self.num_samples = int(num_samples)
+        self.pdf_padding = float(pdf_padding)
         self.min_proposal_weight = float(min_proposal_weight)
         self.min_color_weight = float(min_color_weight)
         self.interlevel_weight = float(interlevel_weight)
         self.tv_weight = float(tv_weight)
         self.perturb = bool(perturb)
+
+    @property
+    def fields(self) -> tuple[TriPlaneField, TriPlaneField]:
+        """The two main fields (density, appearance); they share the coarse-to-fine level."""
+        return (self.density_field, self.appearance_field)
+
+    @property
+    def level(self) -> int:
+        """The current coarse-to-fine level."""
+        return int(self.density_field.level)
 
     # -- contract -----------------------------------------------------------------------------
 
@@ -185,17 +246,20 @@ class GridBackbone(Backbone):
         return dict(DEFAULT_LRS)
 
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
-        return {
-            "field": list(self.field.parameters()),
+        groups = {
+            "field": [*self.density_field.parameters(), *self.appearance_field.parameters()],
             "decoder": list(self.decoder.parameters()),
-            "proposal": list(self.proposal.parameters()),
         }
+        if self.proposal is not None:
+            groups["proposal"] = list(self.proposal.parameters())
+        return groups
 
     def on_train_step(self, step: int) -> None:
         """Coarse-to-fine level for ``step`` (function-preserving upsample) and occupancy updates."""
         level = self.initial_level + sum(1 for s in self.upsample_steps if step >= s)
-        if level > int(self.field.level):
-            self.field.set_level(level)
+        if level > self.level:
+            for field in self.fields:
+                field.set_level(level)
         if (
             self.use_occupancy
             and step >= self.occupancy_warmup_steps
@@ -208,27 +272,46 @@ class GridBackbone(Backbone):
     ) -> dict[str, Tensor]:
         losses: dict[str, Tensor] = {}
         ex = output.extras
-        if self.interlevel_weight > 0 and "proposal_weights" in ex:
+        if self.proposal is not None and self.interlevel_weight > 0 and "proposal_weights" in ex:
             losses["interlevel"] = self.interlevel_weight * interlevel_loss(
                 ex["t_edges"], ex["weights"], ex["proposal_edges"], ex["proposal_weights"]
             )
         if self.tv_weight > 0:
-            losses["tv"] = self.tv_weight * (
-                self.field.total_variation() + self.proposal.field.total_variation()
-            )
+            tv = self.density_field.total_variation() + self.appearance_field.total_variation()
+            if self.proposal is not None:
+                tv = tv + self.proposal.field.total_variation()
+            losses["tv"] = self.tv_weight * tv
         return losses
 
     # -- field --------------------------------------------------------------------------------
 
     def density(self, points: Tensor) -> Tensor:
         """Main-field density at (P, 3) points: (P,)."""
-        raw, _ = self.decoder.density(self.field(points))
-        return activate_density(raw, self.density_activation)
+        return activate_density(self.decoder.density(self.density_field(points)), self.density_activation)
 
     def _occupied(self, points: Tensor) -> Tensor:
         if not self.use_occupancy:
             return torch.ones(points.shape[0], dtype=torch.bool, device=points.device)
         return self.occupancy.query(points)
+
+    def _sampler_pass(self, rays: Rays, jitter: bool) -> tuple[Tensor, Tensor, int]:
+        """Step 1: sampler edges (N, Sc + 1), weights (N, Sc) and the number of lookups made."""
+        n, sc = len(rays), self.num_coarse_samples
+        o, d = rays.origins, rays.directions
+        t = stratified_t(rays.near, rays.far, sc + 1, perturb=jitter)
+        t = torch.cat([rays.near[:, None], t[:, 1:-1], rays.far[:, None]], dim=-1)
+        mid = 0.5 * (t[:, 1:] + t[:, :-1])
+        pts = (o[:, None, :] + mid[..., None] * d[:, None, :]).reshape(-1, 3)
+        idx = self._occupied(pts).nonzero().squeeze(-1)
+        if self.proposal is not None:
+            values = self.proposal(pts[idx])
+        else:
+            with torch.no_grad():
+                values = self.density(pts[idx])
+        sigma = _scatter_flat(n * sc, idx, values).view(n, sc)
+        deltas = sample_deltas(t[:, :-1], t[:, -1], torch.linalg.vector_norm(d, dim=-1))
+        w, _ = weights_from_alpha(alpha_from_density(sigma, deltas))
+        return t, w, int(idx.numel())
 
     # -- rendering ----------------------------------------------------------------------------
 
@@ -236,44 +319,34 @@ class GridBackbone(Backbone):
         jitter = bool(training and self.perturb)
         n = len(rays)
         o, d = rays.origins, rays.directions
-        dir_norm = torch.linalg.vector_norm(d, dim=-1)
 
-        # 1. proposal intervals on [near, far], density only in occupied cells
-        sp = self.num_proposal_samples
-        t_prop = stratified_t(rays.near, rays.far, sp + 1, perturb=jitter)
-        t_prop = torch.cat([rays.near[:, None], t_prop[:, 1:-1], rays.far[:, None]], dim=-1)
-        mid_prop = 0.5 * (t_prop[:, 1:] + t_prop[:, :-1])
-        pts_prop = (o[:, None, :] + mid_prop[..., None] * d[:, None, :]).reshape(-1, 3)
-        occ_prop = self._occupied(pts_prop)
-        idx_prop = occ_prop.nonzero().squeeze(-1)
-        sigma_prop = _scatter_flat(n * sp, idx_prop, self.proposal(pts_prop[idx_prop])).view(n, sp)
-        deltas_prop = sample_deltas(t_prop[:, :-1], t_prop[:, -1], dir_norm)
-        w_prop, _ = weights_from_alpha(alpha_from_density(sigma_prop, deltas_prop))
+        # 1. sampler pass
+        t_coarse, w_coarse, sampler_evals = self._sampler_pass(rays, jitter)
 
-        # 2. main intervals from the proposal's weights
+        # 2. main intervals from the sampler's weights
         sm = self.num_samples
         with torch.no_grad():
-            w_prop_d = w_prop.detach()
-            t_main = sample_pdf(t_prop, w_prop_d, sm + 1, deterministic=not jitter)
+            w_c = w_coarse.detach()
+            t_main = sample_pdf(t_coarse, padded_weights(w_c, self.pdf_padding), sm + 1, deterministic=not jitter)
             t_main = torch.sort(t_main, dim=-1).values
-            prop_mass = outer_measure(t_main, t_prop, w_prop_d)  # (N, sm)
+            coarse_mass = outer_measure(t_main, t_coarse, w_c)  # (N, sm)
         mid_main = 0.5 * (t_main[:, 1:] + t_main[:, :-1])
         pts_main = (o[:, None, :] + mid_main[..., None] * d[:, None, :]).reshape(-1, 3)
 
-        # 3. skip empty cells and samples the proposal gives (almost) no weight
-        keep = self._occupied(pts_main) & (prop_mass.reshape(-1) >= self.min_proposal_weight)
+        # 3. skip empty cells and samples the sampler gives (almost) no weight
+        keep = self._occupied(pts_main) & (coarse_mass.reshape(-1) >= self.min_proposal_weight)
         idx = keep.nonzero().squeeze(-1)
-        raw, geo = self.decoder.density(self.field(pts_main[idx]))
-        sigma = _scatter_flat(n * sm, idx, activate_density(raw, self.density_activation)).view(n, sm)
-        deltas = sample_deltas(t_main[:, :-1], t_main[:, -1], dir_norm)
+        pts_kept = pts_main[idx]
+        sigma = _scatter_flat(n * sm, idx, self.density(pts_kept)).view(n, sm)
+        deltas = sample_deltas(t_main[:, :-1], t_main[:, -1], torch.linalg.vector_norm(d, dim=-1))
         weights, _ = weights_from_alpha(alpha_from_density(sigma, deltas))
 
-        # 4. colour only where the sample contributes
+        # 4. appearance and colour only where the sample contributes
         contributes = weights.detach().reshape(-1)[idx] >= self.min_color_weight
         idx_c = idx[contributes]
         ray_of = torch.div(idx_c, sm, rounding_mode="floor")
         dir_enc = positional_encoding(rays.viewdirs, self.dir_freqs)
-        rgb_c = self.decoder.color(geo[contributes], dir_enc[ray_of])
+        rgb_c = self.decoder.color(self.appearance_field(pts_kept[contributes]), dir_enc[ray_of])
         values = _scatter_flat(n * sm, idx_c, rgb_c).view(n, sm, 3)
 
         rgb = composite(values, weights)
@@ -282,25 +355,17 @@ class GridBackbone(Backbone):
         disparity = ray_disparity(t_hit, ndc=rays.ndc, ndc_near=rays.ndc_near)
         denom = float(max(n, 1))
         stats = {
-            "field_evals_per_ray": float(idx.numel()) / denom,
+            "sampler_evals_per_ray": sampler_evals / denom,
+            "fine_evals_per_ray": float(idx.numel()) / denom,
+            "field_evals_per_ray": (sampler_evals + idx.numel()) / denom,
             "color_evals_per_ray": float(idx_c.numel()) / denom,
-            "proposal_evals_per_ray": float(idx_prop.numel()) / denom,
             "occupied_fraction": self.occupancy.occupied_fraction() if self.use_occupancy else 1.0,
-            "grid_level": float(int(self.field.level)),
+            "grid_level": float(self.level),
         }
-        return RenderOutput(
-            rgb=rgb,
-            disparity=disparity,
-            acc=acc,
-            extras={
-                "weights": weights,
-                "t_samples": mid_main,
-                "t_edges": t_main,
-                "proposal_weights": w_prop,
-                "proposal_edges": t_prop,
-            },
-            stats=stats,
-        )
+        extras = {"weights": weights, "t_samples": mid_main, "t_edges": t_main}
+        if self.proposal is not None:
+            extras.update(proposal_weights=w_coarse, proposal_edges=t_coarse)
+        return RenderOutput(rgb=rgb, disparity=disparity, acc=acc, extras=extras, stats=stats)
 
 
 def _check_config(**cfg: Any) -> None:
@@ -308,19 +373,19 @@ def _check_config(**cfg: Any) -> None:
         if not ok:
             raise ConfigError(f"backbone.{key}={cfg[key]!r}: expected {expected}")
 
-    def pos_int(key: str) -> None:
-        need(isinstance(cfg[key], int) and not isinstance(cfg[key], bool) and cfg[key] >= 1, key,
-             "a positive integer")
+    def int_at_least(key: str, low: int) -> None:
+        value = cfg[key]
+        ok = isinstance(value, int) and not isinstance(value, bool) and value >= low
+        need(ok, key, "a positive integer" if low == 1 else f"an integer >= {low}")
 
-    for key in ("base_resolution", "num_features", "hidden", "geo_features", "num_proposal_samples",
-                "num_samples", "proposal_resolution", "proposal_features", "proposal_hidden",
-                "occupancy_resolution", "occupancy_update_every"):
-        pos_int(key)
-    need(cfg["base_resolution"] >= 2, "base_resolution", "an integer >= 2")
-    need(cfg["proposal_resolution"] >= 2, "proposal_resolution", "an integer >= 2")
-    need(isinstance(cfg["dir_freqs"], int) and cfg["dir_freqs"] >= 0, "dir_freqs", "an integer >= 0")
-    need(isinstance(cfg["occupancy_warmup_steps"], int) and cfg["occupancy_warmup_steps"] >= 0,
-         "occupancy_warmup_steps", "an integer >= 0")
+    for key in ("density_features", "appearance_features", "hidden", "num_coarse_samples", "num_samples",
+                "proposal_resolution", "proposal_features", "proposal_hidden", "occupancy_resolution",
+                "occupancy_update_every"):
+        int_at_least(key, 1)
+    for key in ("dir_freqs", "density_hidden", "occupancy_warmup_steps"):
+        int_at_least(key, 0)
+    int_at_least("base_resolution", 2)
+    int_at_least("proposal_resolution", 2)
     need(len(cfg["resolutions"]) >= 1, "resolutions", "a non-empty list")
     base = cfg["base_resolution"]
     for r in cfg["resolutions"]:
@@ -330,6 +395,8 @@ def _check_config(**cfg: Any) -> None:
     need(all(s >= 0 for s in cfg["upsample_steps"]), "upsample_steps", "non-negative steps")
     need(cfg["density_activation"] in DENSITY_ACTIVATIONS, "density_activation",
          f"one of {sorted(DENSITY_ACTIVATIONS)}")
+    need(cfg["sampler"] in SAMPLERS, "sampler", f"one of {list(SAMPLERS)}")
+    need(0.0 <= float(cfg["pdf_padding"]) < 1.0, "pdf_padding", "a value in [0, 1)")
     need(0.0 <= cfg["occupancy_ema_decay"] < 1.0, "occupancy_ema_decay", "a value in [0, 1)")
     need(0.0 < cfg["occupancy_alpha_threshold"] < 1.0, "occupancy_alpha_threshold", "a value in (0, 1)")
     for key in ("min_proposal_weight", "min_color_weight", "interlevel_weight", "tv_weight"):

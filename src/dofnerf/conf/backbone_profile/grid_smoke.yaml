@@ -3,10 +3,11 @@
 resolutions: [17, 33]
 base_resolution: 9
 upsample_steps: [2, 4]
-num_features: 4
+density_features: 4
+appearance_features: 4
+density_hidden: 8
 hidden: 16
-geo_features: 7
-num_proposal_samples: 16
+num_coarse_samples: 16
 num_samples: 8
 proposal_resolution: 17
 proposal_features: 4

@@ -1,23 +1,27 @@
-# Fast grid backbone (docs/backbones.md): multi-scale tri-plane field (K-Planes style) with a small MLP
-# decoder, an occupancy grid that skips empty space, and a tiny density-only proposal grid trained with
-# the interlevel loss instead of a second full field. NDC space for forward-facing scenes. The framework
+# Fast grid backbone (docs/backbones.md): two multi-scale tri-plane fields (K-Planes style), a density
+# field read at every sample and an appearance field read where samples contribute, small MLP heads, an
+# occupancy grid that skips empty space, and a tiny density-only proposal grid trained with the
+# interlevel loss instead of a second full field. NDC space for forward-facing scenes. The framework
 # adds scene_info at instantiate time. Only constructor arguments live here; the suggested learning
 # rates per parameter group (field / decoder / proposal) come from GridBackbone.default_lrs().
 _target_: dofnerf.backbones.grid.model.GridBackbone
-# tri-plane field: final resolution per scale, each (base_resolution - 1) * 2**k + 1
-resolutions: [65, 129]
+# tri-plane fields: final resolution per scale, each (base_resolution - 1) * 2**k + 1
+resolutions: [33, 65]
 base_resolution: 17
-# coarse-to-fine: the level goes up by one at each of these steps (17 -> 33 -> 65 -> 129)
-upsample_steps: [200, 400, 800]
-num_features: 16
-# decoder
+# coarse-to-fine: the level goes up by one at each of these steps (17 -> 33 -> 65)
+upsample_steps: [100, 200]
+density_features: 8
+appearance_features: 16
+# heads
+density_hidden: 16
 hidden: 64
-geo_features: 15
 dir_freqs: 2
 density_activation: trunc_exp
-# sampling
-num_proposal_samples: 48
+# sampling: proposal (a tiny proposal grid) | field (a forward-only pass of the density field)
+sampler: proposal
+num_coarse_samples: 32
 num_samples: 24
+pdf_padding: 0.05
 proposal_resolution: 65
 proposal_features: 8
 proposal_hidden: 16
@@ -25,12 +29,12 @@ proposal_hidden: 16
 occupancy: true
 occupancy_resolution: 64
 occupancy_update_every: 16
-occupancy_warmup_steps: 256
+occupancy_warmup_steps: 128
 occupancy_ema_decay: 0.95
 occupancy_alpha_threshold: 0.01
 # skipping thresholds
 min_proposal_weight: 1.0e-4
-min_color_weight: 1.0e-4
+min_color_weight: 1.0e-3
 # losses
 interlevel_weight: 1.0
 tv_weight: 1.0e-4
