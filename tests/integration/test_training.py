@@ -193,6 +193,8 @@ def test_cli_train_eval_render(tmp_path):
     assert (out / "focus_sweep.gif").is_file() and (out / "aperture_sweep.gif").is_file()
     lens = json.loads((out / "lens.json").read_text())
     assert lens["blades"] == 6
+    # neither CLI leaves a Hydra job log in the user's working folder
+    assert not (tmp_path / "eval.log").exists() and not (tmp_path / "render.log").exists()
 
     proc = _cli("dofnerf.cli.render", f"run_dir={run_dir}", f"out={out}", "blades=2", cwd=tmp_path)
     assert proc.returncode == 2 and "blades=2" in proc.stderr and "Traceback" not in proc.stderr

@@ -16,6 +16,10 @@ gamma: 4.0            # render-time gamma (BokehMe / the authors' render helpers
 sweeps: [focus, aperture]   # videos: a focus sweep and an aperture sweep over the first view
 video_format: mp4     # mp4 | gif
 device: auto
+defaults:
+  - _self_
+  - override hydra/job_logging: none   # no <job>.log file in the working folder (as dofnerf-scene)
+  - override hydra/hydra_logging: none
 hydra:
   run:
     dir: .
