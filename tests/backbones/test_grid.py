@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import math
 import time
 from pathlib import Path
@@ -404,6 +405,14 @@ def test_conf_matches_constructor():
     assert cfg.pop("_target_") == "dofnerf.backbones.grid.model.GridBackbone"
     model = GridBackbone(scene_info=scene_info(), **cfg)
     assert isinstance(model, GridBackbone)
+    # the yaml is the constructor's defaults, so the fit check (constructor defaults) measures what
+    # backbone=grid trains
+    defaults = {name: p.default for name, p in inspect.signature(GridBackbone).parameters.items()
+                if name != "scene_info"}
+    assert set(cfg) == set(defaults)
+    for key, value in cfg.items():
+        expected = list(defaults[key]) if isinstance(defaults[key], tuple) else defaults[key]
+        assert value == expected, key
 
 
 def test_tiny_grid_overfits_a_few_rays_in_400_steps():

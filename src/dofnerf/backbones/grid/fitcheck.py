@@ -101,13 +101,16 @@ def make_scene(height: int = 96, width: int = 128, grid: int = 3, baseline: floa
 
 
 def builtin_scene(name: str, train_mix: str = "alternate") -> SyntheticScene:
-    """A built-in benchmark scene (``dofnerf-scene list=true``) in the fit-check layout, NDC rays."""
+    """A built-in benchmark scene (``dofnerf-scene list=true``) in the fit-check layout: the size, views
+    and holdout of the ``data: builtin`` config group, NDC rays."""
+    from omegaconf import OmegaConf
+
+    from dofnerf.config import compose
     from dofnerf.data.from_config import load_scene_from_config
     from dofnerf.data.rays import image_rays
 
-    data = {"kind": "builtin", "scene": name, "width": 128, "height": 96, "num_views": 24,
-            "train_mix": train_mix, "ndc": True}
-    scene = load_scene_from_config(data)
+    cfg = compose([f"data.scene={name}", f"data.train_mix={train_mix}", "data.ndc=true"])
+    scene = load_scene_from_config(OmegaConf.to_container(cfg.data, resolve=True))
     views = range(scene.images.shape[0])
     rays = Rays.cat([image_rays(scene, v) for v in views])
     test = tuple(int(i) for i in scene.test_ids)

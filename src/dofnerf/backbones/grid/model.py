@@ -8,7 +8,7 @@ batch of rays (docs/backbones.md has the design and the figures):
 1. sampler pass: ``num_coarse_samples`` stratified intervals on [near, far]. Their density comes from a
    tiny density-only proposal grid trained with the interlevel loss (``sampler: proposal``, the
    default; mip-NeRF 360) or from the main density field itself, forward only, without gradient
-   (``sampler: field``: no second grid, about 1 dB worse on the built-in scene, docs/backbones.md).
+   (``sampler: field``: no second grid, 0.4-1 dB worse on the built-in scene, docs/backbones.md).
    Midpoints in unoccupied cells get density 0 without a lookup;
 2. main samples: ``num_samples`` intervals drawn by inverse-CDF sampling of the sampler's weights, a
    fraction ``pdf_padding`` of each ray's mass spread uniformly so that every depth keeps being explored;
@@ -52,7 +52,7 @@ from dofnerf.ops.volume import (
 
 #: Default learning rates per parameter group (Adam), used by the optimiser when the config does not
 #: set ``train.group_lr.<group>``. Grids take a much higher rate than MLPs (TensoRF / K-Planes practice).
-#: Tuned on the built-in default scene (docs/benchmarks.md, "Grid backbone").
+#: Tuned on the built-in default scene with the fit check (docs/backbones.md, "Parameter groups").
 DEFAULT_LRS: dict[str, float] = {"field": 1.8e-2, "decoder": 3e-3, "proposal": 1.8e-2}
 
 #: The samplers of step 1 (see the module docstring).
@@ -140,9 +140,9 @@ class GridBackbone(Backbone):
     def __init__(
         self,
         scene_info: SceneInfo,
-        resolutions: Sequence[int] = (65, 129),
+        resolutions: Sequence[int] = (33, 65),
         base_resolution: int = 17,
-        upsample_steps: Sequence[int] = (100, 200, 300),
+        upsample_steps: Sequence[int] = (100, 200),
         density_features: int = 8,
         appearance_features: int = 16,
         density_hidden: int = 16,
@@ -203,13 +203,13 @@ class GridBackbone(Backbone):
             self.density_field.output_dim, self.appearance_field.output_dim,
             encoding_dim(3, self.dir_freqs), int(density_hidden), int(hidden),
         )
-        self.sampler = str(sampler)
+        # sampler "proposal": a proposal grid; "field": None (the density field samples itself)
         self.proposal = (
             ProposalNetwork(
                 [int(proposal_resolution)], int(proposal_resolution), int(proposal_features),
                 int(proposal_hidden), bbox, density_activation,
             )
-            if self.sampler == "proposal"
+            if sampler == "proposal"
             else None
         )
         self.use_occupancy = bool(occupancy)
@@ -272,7 +272,7 @@ class GridBackbone(Backbone):
     ) -> dict[str, Tensor]:
         losses: dict[str, Tensor] = {}
         ex = output.extras
-        if self.proposal is not None and self.interlevel_weight > 0 and "proposal_weights" in ex:
+        if self.interlevel_weight > 0 and "proposal_weights" in ex:  # only with the proposal sampler
             losses["interlevel"] = self.interlevel_weight * interlevel_loss(
                 ex["t_edges"], ex["weights"], ex["proposal_edges"], ex["proposal_weights"]
             )
@@ -294,8 +294,10 @@ class GridBackbone(Backbone):
             return torch.ones(points.shape[0], dtype=torch.bool, device=points.device)
         return self.occupancy.query(points)
 
-    def _sampler_pass(self, rays: Rays, jitter: bool) -> tuple[Tensor, Tensor, int]:
-        """Step 1: sampler edges (N, Sc + 1), weights (N, Sc) and the number of lookups made."""
+    def _sampler_pass(self, rays: Rays, dir_norm: Tensor, jitter: bool) -> tuple[Tensor, Tensor, int]:
+        """Step 1: sampler edges (N, Sc + 1), weights (N, Sc) and the number of lookups made.
+
+        ``dir_norm``: (N,) lengths of the ray directions (interval lengths in ray-space units)."""
         n, sc = len(rays), self.num_coarse_samples
         o, d = rays.origins, rays.directions
         t = stratified_t(rays.near, rays.far, sc + 1, perturb=jitter)
@@ -309,7 +311,7 @@ class GridBackbone(Backbone):
             with torch.no_grad():
                 values = self.density(pts[idx])
         sigma = _scatter_flat(n * sc, idx, values).view(n, sc)
-        deltas = sample_deltas(t[:, :-1], t[:, -1], torch.linalg.vector_norm(d, dim=-1))
+        deltas = sample_deltas(t[:, :-1], t[:, -1], dir_norm)
         w, _ = weights_from_alpha(alpha_from_density(sigma, deltas))
         return t, w, int(idx.numel())
 
@@ -319,9 +321,10 @@ class GridBackbone(Backbone):
         jitter = bool(training and self.perturb)
         n = len(rays)
         o, d = rays.origins, rays.directions
+        dir_norm = torch.linalg.vector_norm(d, dim=-1)
 
         # 1. sampler pass
-        t_coarse, w_coarse, sampler_evals = self._sampler_pass(rays, jitter)
+        t_coarse, w_coarse, sampler_evals = self._sampler_pass(rays, dir_norm, jitter)
 
         # 2. main intervals from the sampler's weights
         sm = self.num_samples
@@ -338,7 +341,7 @@ class GridBackbone(Backbone):
         idx = keep.nonzero().squeeze(-1)
         pts_kept = pts_main[idx]
         sigma = _scatter_flat(n * sm, idx, self.density(pts_kept)).view(n, sm)
-        deltas = sample_deltas(t_main[:, :-1], t_main[:, -1], torch.linalg.vector_norm(d, dim=-1))
+        deltas = sample_deltas(t_main[:, :-1], t_main[:, -1], dir_norm)
         weights, _ = weights_from_alpha(alpha_from_density(sigma, deltas))
 
         # 4. appearance and colour only where the sample contributes
@@ -379,8 +382,7 @@ def _check_config(**cfg: Any) -> None:
         need(ok, key, "a positive integer" if low == 1 else f"an integer >= {low}")
 
     for key in ("density_features", "appearance_features", "hidden", "num_coarse_samples", "num_samples",
-                "proposal_resolution", "proposal_features", "proposal_hidden", "occupancy_resolution",
-                "occupancy_update_every"):
+                "proposal_features", "proposal_hidden", "occupancy_resolution", "occupancy_update_every"):
         int_at_least(key, 1)
     for key in ("dir_freqs", "density_hidden", "occupancy_warmup_steps"):
         int_at_least(key, 0)
