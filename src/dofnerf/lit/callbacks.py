@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import sys
 import time
 from pathlib import Path
 from typing import Any, Optional
@@ -141,8 +142,6 @@ class PlainProgressLog(L.Callback):
         self._first_step = int(trainer.global_step)
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
-        import sys
-
         step = int(trainer.global_step)
         if step % self.every and step < self.total:
             return

@@ -221,7 +221,6 @@ def table_title(table: Table) -> str:
     return f"Table {table.table}: {TITLES.get(table.table, '')} ({suite})"
 
 
-
 def _metric_cells(row, table, bold) -> list[str]:
     """Our metrics, the paper's and (if shown) the differences of one row, best ones through ``bold``
     (the Markdown and LaTeX renderers differ only in how they embolden)."""
@@ -235,6 +234,7 @@ def _metric_cells(row, table, bold) -> list[str]:
     if table.show_diff:
         cells += [fmt(row.diff(m), m, signed=True) for m in METRICS]
     return cells
+
 
 def render_markdown(table: Table) -> str:
     """The table as GitHub Markdown, followed by notes and the missing / failed cells."""
