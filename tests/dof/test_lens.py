@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 import torch
 
-from dofnerf.dof.init import MIN_DISPARITY_RANGE, candidate_grid, grid_search_lens
+from dofnerf.dof.init import MIN_DISPARITY_RANGE, candidate_grid, grid_search_lens, pair_max_radius
 from dofnerf.dof.lens import (
     LEGACY_MIN_T_NDC,
     SOFTPLUS_INVERSE_MIN,
@@ -75,6 +75,28 @@ def test_grid_search_recovers_a_known_lens():
     K, focus, table = grid_search_lens(sharp, disparity, observed, K_c, F_c, gamma=2.0)
     assert (K, focus) == (pytest.approx(true_K), pytest.approx(true_F))
     assert table.shape == (6, 5) and float(table.min()) < 1e-12
+
+
+def test_grid_search_in_radius_order_equals_pair_by_pair():
+    """Chunks sorted by reach give the table of one scatter call per pair (the slow reference), on
+    patches whose far outliers make some pairs' windows much larger than others'."""
+    g = torch.Generator().manual_seed(2)
+    sharp = torch.rand(4, 16, 16, 3, generator=g)
+    disparity = 0.3 + 0.3 * torch.rand(4, 16, 16, generator=g)
+    disparity[0, :2] = 0.02
+    observed = torch.rand(4, 16, 16, 3, generator=g)
+    K_c, F_c = candidate_grid(disparity, 16, num_K=6, num_focus=5)
+    *_, reference = grid_search_lens(sharp, disparity, observed, K_c, F_c, gamma=2.0, chunk=1)
+    for chunk in (3, 8, 30):
+        *_, table = grid_search_lens(sharp, disparity, observed, K_c, F_c, gamma=2.0, chunk=chunk)
+        torch.testing.assert_close(table, reference, rtol=1e-6, atol=0.0)
+
+
+def test_pair_max_radius_is_the_largest_radius_over_the_disparities():
+    disparity = torch.tensor([[0.1, 0.5], [0.9, 0.3]])
+    pairs = torch.tensor([[2.0, 0.2], [1.0, 0.9], [0.0, 0.5]])
+    brute = (pairs[:, 0, None] * (disparity.flatten()[None] - pairs[:, 1, None])).abs().max(dim=1).values
+    torch.testing.assert_close(pair_max_radius(disparity, pairs), brute)
 
 
 def test_candidate_grid_on_a_flat_patch_is_finite():

@@ -90,6 +90,20 @@ def prefer_in_focus(table: Tensor, K_candidates: Tensor, focus_candidates: Tenso
     return best_K, best_focus
 
 
+def pair_max_radius(disparity: Tensor, pairs: Tensor) -> Tensor:
+    """Largest defocus radius |K (d - d_F)| each candidate pair reaches over ``disparity``.
+
+    Args:
+        disparity: (...) rendered disparities.
+        pairs: (N, 2) candidate (K, focus disparity) rows.
+    Returns:
+        (N,) radii in pixels (the radius is linear in d, so its maximum is at the extreme disparities).
+    """
+    d_min, d_max = disparity.min(), disparity.max()
+    K, focus = pairs[:, 0], pairs[:, 1]
+    return K.abs() * torch.maximum((d_max - focus).abs(), (focus - d_min).abs())
+
+
 def grid_search_lens(
     sharp: Tensor,
     disparity: Tensor,
@@ -98,9 +112,14 @@ def grid_search_lens(
     focus_candidates: Tensor,
     *,
     gamma: float,
-    chunk: int = 64,
+    chunk: int = 8,
 ) -> tuple[float, float, Tensor]:
     """Best (K, focus disparity) for one image.
+
+    The scatter's cost grows with the square of the largest radius in a call, so the candidate pairs
+    are scattered in chunks of ``chunk`` pairs *in order of their largest radius*: a chunk of small
+    blurs does not pay for the window of a large one (the table is the same as pair by pair; a test
+    compares them).
 
     Args:
         sharp: (M, P, P, 3) patches rendered by the field (no scatter).
@@ -108,6 +127,7 @@ def grid_search_lens(
         observed: (M, P, P, 3) the training image's patches at the same places.
         K_candidates: (A,), focus_candidates: (B,).
         gamma: scatter gamma.
+        chunk: candidate pairs per scatter call.
     Returns:
         (best K, best focus disparity, (A, B) table of mean squared errors).
     """
@@ -115,10 +135,12 @@ def grid_search_lens(
     A, B = K_candidates.numel(), focus_candidates.numel()
     KK, FF = torch.meshgrid(K_candidates, focus_candidates, indexing="ij")
     pairs = torch.stack([KK.flatten(), FF.flatten()], dim=1)  # (A*B, 2)
+    order = torch.argsort(pair_max_radius(disparity, pairs), stable=True)
     errors = torch.empty(A * B, dtype=torch.float64)
     with torch.no_grad():
         for start in range(0, A * B, chunk):
-            part = pairs[start : start + chunk]  # (c, 2)
+            rows = order[start : start + chunk]
+            part = pairs[rows]  # (c, 2)
             c = part.shape[0]
             radius = part[:, 0, None, None, None] * (disparity[None] - part[:, 1, None, None, None])  # (c, M, P, P)
             blurred = scatter_defocus(
@@ -126,7 +148,7 @@ def grid_search_lens(
                 radius.reshape(c * M, *radius.shape[2:]),
                 gamma=gamma,
             ).reshape(c, M, *sharp.shape[1:])
-            errors[start : start + c] = ((blurred - observed[None]) ** 2).mean(dim=(1, 2, 3, 4)).double()
+            errors[rows] = ((blurred - observed[None]) ** 2).mean(dim=(1, 2, 3, 4)).double()
     table = errors.reshape(A, B)
     best = int(torch.argmin(errors))
     return float(pairs[best, 0]), float(pairs[best, 1]), table
