@@ -214,13 +214,37 @@ def test_gradients_finite_and_reach_every_group():
     model = tiny(upsample_steps=[])
     out = model(random_rays(64), training=True)
     losses = model.extra_losses(out, {}, step=0)
-    assert set(losses) == {"interlevel", "tv"}
+    assert set(losses) == {"interlevel", "tv", "distortion"}
     total_loss(model, out).backward()
     for name, params in model.param_groups().items():
         grads = [p.grad for p in params if p.grad is not None]
         assert grads, name
         assert all(torch.isfinite(g).all() for g in grads)
         assert any(g.abs().sum() > 0 for g in grads), name
+
+
+def test_distortion_loss_reads_edges_normalised_per_ray():
+    """The loss sees t mapped to [0, 1] per ray (scene units drop out), weight 0 turns it off, and a
+    degenerate ray with near == far stays finite (MIN_RAY_SPAN)."""
+    from dofnerf.backbones.grid.model import MIN_RAY_SPAN
+    from dofnerf.ops.volume import distortion_loss
+
+    model = tiny(upsample_steps=[])
+    rays = random_rays(32)
+    out = model(rays, training=True)
+    s = out.extras["s_edges"]
+    span = (rays.far - rays.near)[:, None]
+    assert torch.allclose(s, (out.extras["t_edges"] - rays.near[:, None]) / span)
+    assert float(s.min()) >= -1e-6 and float(s.max()) <= 1.0 + 1e-6
+    expected = model.distortion_weight * distortion_loss(out.extras["weights"], s).mean()
+    assert torch.allclose(model.extra_losses(out, {}, step=0)["distortion"], expected)
+    assert "distortion" not in tiny(distortion_weight=0.0).extra_losses(out, {}, step=0)
+    assert MIN_RAY_SPAN > 0
+    degenerate = Rays(rays.origins, rays.directions, rays.viewdirs, rays.near, rays.near.clone(), rays.image_index,
+                      ndc=True, ndc_near=1.0)
+    out = model(degenerate, training=True)
+    assert torch.isfinite(out.extras["s_edges"]).all()
+    assert torch.isfinite(model.extra_losses(out, {}, step=0)["distortion"])
 
 
 def test_empty_space_is_finite():
@@ -366,7 +390,7 @@ def test_field_sampler_trains_without_a_proposal_grid():
     out = model(random_rays(48), training=True)
     assert "proposal_weights" not in out.extras
     losses = model.extra_losses(out, {}, step=0)
-    assert set(losses) == {"tv"}
+    assert set(losses) == {"tv", "distortion"}
     total_loss(model, out).backward()
     for name, params in model.param_groups().items():
         assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in params), name

@@ -220,3 +220,26 @@ def test_metric_disparity_guard():
     assert float(d.detach()[2]) == 0.5
     d.sum().backward()
     assert torch.isfinite(z.grad).all()
+
+
+def test_distortion_loss_equals_the_double_sum():
+    g = torch.Generator().manual_seed(3)
+    edges = torch.sort(torch.rand(5, 13, generator=g, dtype=torch.float64), dim=-1).values
+    weights = torch.rand(5, 12, generator=g, dtype=torch.float64)
+    weights = weights / weights.sum(-1, keepdim=True) * torch.rand(5, 1, generator=g, dtype=torch.float64)
+    torch.testing.assert_close(V.distortion_loss(weights, edges), V.distortion_loss_reference(weights, edges))
+
+
+def test_distortion_loss_prefers_one_surface_to_a_cloud():
+    edges = torch.linspace(0.0, 1.0, 9, dtype=torch.float64)[None]
+    surface = torch.zeros(1, 8, dtype=torch.float64)
+    surface[0, 3] = 1.0
+    cloud = torch.full((1, 8), 1.0 / 8, dtype=torch.float64)
+    assert float(V.distortion_loss(surface, edges)) == pytest.approx(1.0 / 8 / 3)  # one interval: w^2 dt / 3
+    assert float(V.distortion_loss(cloud, edges)) > 5 * float(V.distortion_loss(surface, edges))
+    assert float(V.distortion_loss(torch.zeros(1, 8, dtype=torch.float64), edges)) == 0.0  # empty ray
+
+
+def test_distortion_loss_rejects_mismatched_edges():
+    with pytest.raises(ValueError, match="s_edges"):
+        V.distortion_loss(torch.ones(2, 4), torch.ones(2, 4))

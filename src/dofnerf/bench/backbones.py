@@ -5,8 +5,8 @@
 Trains every (backbone, method) pair on the built-in default scene with ``profile=cpu`` (one after the
 other, so they do not share the CPU), then prints for each run: final all-in-focus PSNR over all test
 views, training wall time, field evaluations per ray, ms per step, and from the speed-vs-error curves
-(PSNR of a fixed test view against training wall time) the time each backbone needs to reach the
-reference backbone's final curve PSNR. Finished runs in ``--out`` are reused, so an interrupted benchmark
+(mean PSNR over all test views against training wall time, evaluation excluded) the time each backbone
+needs to reach the reference backbone's final PSNR. Finished runs in ``--out`` are reused, so an interrupted benchmark
 continues. Record the printout in docs/benchmarks.md with the machine.
 """
 
@@ -28,10 +28,16 @@ def time_to_reach(curve: list[dict], target_psnr: float) -> Optional[float]:
     return None
 
 
+#: ``eval.curve_views`` of the benchmark runs: more than any scene's test views, so that every curve point
+#: is the mean over *all* test views and the curve's last point is the run's final all-in-focus PSNR
+#: (the curve callback takes the first ``curve_views`` test views).
+CURVE_ALL_TEST_VIEWS = 10_000
+
+
 def run_pair(out: Path, backbone: str, method: str, overrides: list[str]) -> dict:
     cmd = [
         sys.executable, "-m", "dofnerf.cli.train", f"backbone={backbone}", f"method={method}", "profile=cpu",
-        f"output_root={out}", "hydra/job_logging=disabled", *overrides,
+        f"output_root={out}", "hydra/job_logging=disabled", f"eval.curve_views={CURVE_ALL_TEST_VIEWS}", *overrides,
     ]
     print("$", " ".join(cmd[2:]), flush=True)
     proc = subprocess.run(cmd)
@@ -56,11 +62,10 @@ def main(argv: Optional[list[str]] = None) -> None:
     results = {(b, m): run_pair(out, b, m, args.overrides) for b in backbones for m in methods}
 
     ref_b = backbones[0]
-    print(f"\n{'backbone':<8} {'method':<6} {'PSNR':>7} {'train s':>8} {'evals/ray':>9} {'ms/step':>8}  time to {ref_b}'s final curve PSNR")
+    print(f"\n{'backbone':<8} {'method':<6} {'PSNR':>7} {'train s':>8} {'evals/ray':>9} {'ms/step':>8}  time to {ref_b}'s final PSNR")
     for m in methods:
         ref_curve = results[(ref_b, m)]["curve"]
         target = ref_curve[-1]["psnr"] if ref_curve else None
-        ref_time = time_to_reach(ref_curve, target) if target is not None else None
         for b in backbones:
             r = results[(b, m)]
             t = r["timing_ms"]
@@ -72,7 +77,6 @@ def main(argv: Optional[list[str]] = None) -> None:
                 f"{(r['field_evals_per_ray'] or 0):>9.1f} {sum(steps) / max(len(steps), 1):>8.1f}  "
                 f"{'never' if reach is None else f'{reach:.0f} s'}{ratio}"
             )
-        _ = ref_time
     for b in backbones:
         if (b, "nerf") in results and (b, "dof") in results:
             gain = results[(b, "dof")]["metrics"]["psnr"] - results[(b, "nerf")]["metrics"]["psnr"]

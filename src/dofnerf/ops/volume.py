@@ -169,6 +169,38 @@ def weights_from_alpha_reference(alpha: Tensor) -> tuple[Tensor, Tensor]:
     return alpha * trans, trans
 
 
+def distortion_loss(weights: Tensor, s_edges: Tensor) -> Tensor:
+    """Distortion loss of mip-NeRF 360 (Barron et al. 2022, Eq. 15) per ray: (N, S), (N, S + 1) -> (N,).
+
+    ``sum_ij w_i w_j |m_i - m_j| + 1/3 sum_i w_i^2 (s_{i+1} - s_i)`` with ``m_i`` the interval
+    midpoints. It is small when a ray's weight sits in few short intervals close together, so it
+    penalises the semi-transparent clouds a field grows to explain views that disagree. ``s_edges``
+    must be sorted along each ray; pass them normalised to [0, 1] per ray (``(t - near) / (far - near)``)
+    so that the loss does not scale with the scene's units. The double sum is computed in O(S) from
+    exclusive prefix sums: ``2 sum_i w_i (m_i W_<i - (wm)_<i)``.
+    """
+    _check_rays_samples("weights", weights)
+    if s_edges.shape != (weights.shape[0], weights.shape[1] + 1):
+        raise ValueError(f"s_edges {tuple(s_edges.shape)} must be (N, S + 1) for weights {tuple(weights.shape)}")
+    mid = 0.5 * (s_edges[:, 1:] + s_edges[:, :-1])
+    width = s_edges[:, 1:] - s_edges[:, :-1]
+    wm = weights * mid
+    w_before = torch.cumsum(weights, dim=-1) - weights
+    wm_before = torch.cumsum(wm, dim=-1) - wm
+    between = 2.0 * (weights * (mid * w_before - wm_before)).sum(dim=-1)
+    within = (weights.square() * width).sum(dim=-1) / 3.0
+    return between + within
+
+
+def distortion_loss_reference(weights: Tensor, s_edges: Tensor) -> Tensor:
+    """Slow reference of :func:`distortion_loss`: the literal double sum over every pair of intervals."""
+    mid = 0.5 * (s_edges[:, 1:] + s_edges[:, :-1])
+    pairwise = (mid[:, :, None] - mid[:, None, :]).abs()
+    between = torch.einsum("ni,nj,nij->n", weights, weights, pairwise)
+    within = (weights.square() * (s_edges[:, 1:] - s_edges[:, :-1])).sum(dim=-1) / 3.0
+    return between + within
+
+
 def composite(values: Tensor, weights: Tensor) -> Tensor:
     """Weighted sum along each ray: values (N, S, C), weights (N, S) -> (N, C).
 

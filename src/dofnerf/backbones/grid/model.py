@@ -11,12 +11,14 @@ batch of rays (docs/backbones.md has the design and the figures):
    (``sampler: field``: no second grid, 0.4-1 dB worse on the built-in scene, docs/backbones.md).
    Midpoints in unoccupied cells get density 0 without a lookup;
 2. main samples: ``num_samples`` intervals drawn by inverse-CDF sampling of the sampler's weights, a
-   fraction ``pdf_padding`` of each ray's mass spread uniformly so that every depth keeps being explored;
+   fraction ``pdf_padding`` (0.8) of each ray's mass spread uniformly over the depths the sampler has not
+   ruled out, so that the main field keeps getting gradient between the sampler's peaks;
 3. skipping: a main sample is sent to the density field only if its cell is occupied and the sampler
    puts at least ``min_proposal_weight`` of weight on it; the appearance field and colour decoder run
    only where the main compositing weight is at least ``min_color_weight``;
-4. compositing with ``dofnerf.ops.volume``; plane TV regularises the grids (and the interlevel loss
-   trains the proposal grid when there is one).
+4. compositing with ``dofnerf.ops.volume``; plane TV regularises the grids, the distortion loss pulls
+   each ray's weight into one surface (and the interlevel loss trains the proposal grid when there is
+   one).
 
 Figures per ray in ``stats``: ``sampler_evals_per_ray`` (sampler-pass density lookups),
 ``fine_evals_per_ray`` (main samples with gradient), ``field_evals_per_ray`` (their sum: every density
@@ -44,6 +46,7 @@ from dofnerf.ops.volume import (
     activate_density,
     alpha_from_density,
     composite,
+    distortion_loss,
     expected_t,
     ray_disparity,
     sample_deltas,
@@ -53,7 +56,11 @@ from dofnerf.ops.volume import (
 #: Default learning rates per parameter group (Adam), used by the optimiser when the config does not
 #: set ``train.group_lr.<group>``. Grids take a much higher rate than MLPs (TensoRF / K-Planes practice).
 #: Tuned on the built-in default scene with the fit check (docs/backbones.md, "Parameter groups").
-DEFAULT_LRS: dict[str, float] = {"field": 1.8e-2, "decoder": 3e-3, "proposal": 1.8e-2}
+DEFAULT_LRS: dict[str, float] = {"field": 3.6e-2, "decoder": 6e-3, "proposal": 3.6e-2}
+
+#: Smallest ray length (far - near, ray-parameter units) by which the distortion loss's sample edges are
+#: normalised to [0, 1]; guards a division by zero on a degenerate ray with near == far.
+MIN_RAY_SPAN = 1e-6
 
 #: The samplers of step 1 (see the module docstring).
 SAMPLERS = ("field", "proposal")
@@ -134,6 +141,8 @@ class GridBackbone(Backbone):
         min_color_weight: main samples with a smaller compositing weight get no colour evaluation.
         interlevel_weight: weight of the proposal (interlevel) loss (``sampler: proposal``).
         tv_weight: weight of plane total variation (all grids).
+        distortion_weight: weight of the distortion loss on the main weights (mip-NeRF 360;
+            :func:`dofnerf.ops.volume.distortion_loss`, on t normalised to [0, 1] per ray).
         perturb: stratified / random sampling when training.
     """
 
@@ -152,7 +161,7 @@ class GridBackbone(Backbone):
         sampler: str = "proposal",
         num_coarse_samples: int = 32,
         num_samples: int = 24,
-        pdf_padding: float = 0.05,
+        pdf_padding: float = 0.8,
         proposal_resolution: int = 65,
         proposal_features: int = 8,
         proposal_hidden: int = 16,
@@ -166,6 +175,7 @@ class GridBackbone(Backbone):
         min_color_weight: float = 1e-3,
         interlevel_weight: float = 1.0,
         tv_weight: float = 1e-4,
+        distortion_weight: float = 0.01,
         perturb: bool = True,
     ) -> None:
         super().__init__()
@@ -182,7 +192,7 @@ class GridBackbone(Backbone):
             occupancy_warmup_steps=occupancy_warmup_steps, occupancy_ema_decay=occupancy_ema_decay,
             occupancy_alpha_threshold=occupancy_alpha_threshold,
             min_proposal_weight=min_proposal_weight, min_color_weight=min_color_weight,
-            interlevel_weight=interlevel_weight, tv_weight=tv_weight,
+            interlevel_weight=interlevel_weight, tv_weight=tv_weight, distortion_weight=distortion_weight,
         )
         self.scene_info = scene_info
         bbox = torch.tensor(scene_info.scene_bbox, dtype=torch.float32)
@@ -226,6 +236,7 @@ class GridBackbone(Backbone):
         self.min_color_weight = float(min_color_weight)
         self.interlevel_weight = float(interlevel_weight)
         self.tv_weight = float(tv_weight)
+        self.distortion_weight = float(distortion_weight)
         self.perturb = bool(perturb)
 
     @property
@@ -281,6 +292,10 @@ class GridBackbone(Backbone):
             if self.proposal is not None:
                 tv = tv + self.proposal.field.total_variation()
             losses["tv"] = self.tv_weight * tv
+        if self.distortion_weight > 0 and "weights" in ex:
+            losses["distortion"] = self.distortion_weight * distortion_loss(
+                ex["weights"], ex["s_edges"]
+            ).mean()
         return losses
 
     # -- field --------------------------------------------------------------------------------
@@ -365,7 +380,9 @@ class GridBackbone(Backbone):
             "occupied_fraction": self.occupancy.occupied_fraction() if self.use_occupancy else 1.0,
             "grid_level": float(self.level),
         }
-        extras = {"weights": weights, "t_samples": mid_main, "t_edges": t_main}
+        span = (rays.far - rays.near).clamp_min(MIN_RAY_SPAN)[:, None]
+        extras = {"weights": weights, "t_samples": mid_main, "t_edges": t_main,
+                  "s_edges": (t_main - rays.near[:, None]) / span}
         if self.proposal is not None:
             extras.update(proposal_weights=w_coarse, proposal_edges=t_coarse)
         return RenderOutput(rgb=rgb, disparity=disparity, acc=acc, extras=extras, stats=stats)
@@ -401,5 +418,5 @@ def _check_config(**cfg: Any) -> None:
     need(0.0 <= float(cfg["pdf_padding"]) < 1.0, "pdf_padding", "a value in [0, 1)")
     need(0.0 <= cfg["occupancy_ema_decay"] < 1.0, "occupancy_ema_decay", "a value in [0, 1)")
     need(0.0 < cfg["occupancy_alpha_threshold"] < 1.0, "occupancy_alpha_threshold", "a value in (0, 1)")
-    for key in ("min_proposal_weight", "min_color_weight", "interlevel_weight", "tv_weight"):
+    for key in ("min_proposal_weight", "min_color_weight", "interlevel_weight", "tv_weight", "distortion_weight"):
         need(float(cfg[key]) >= 0.0, key, "a non-negative number")

@@ -21,7 +21,7 @@ density_activation: trunc_exp
 sampler: proposal
 num_coarse_samples: 32
 num_samples: 24
-pdf_padding: 0.05
+pdf_padding: 0.8       # fraction of the sampling mass spread uniformly (docs/backbones.md)
 proposal_resolution: 65
 proposal_features: 8
 proposal_hidden: 16
@@ -38,4 +38,6 @@ min_color_weight: 1.0e-3
 # losses
 interlevel_weight: 1.0
 tv_weight: 1.0e-4
+# distortion loss (mip-NeRF 360) on the main weights: pulls each ray's weight into one surface
+distortion_weight: 0.01
 perturb: true
