@@ -8,7 +8,7 @@ batch of rays (docs/backbones.md has the design and the figures):
 1. sampler pass: ``num_coarse_samples`` stratified intervals on [near, far]. Their density comes from a
    tiny density-only proposal grid trained with the interlevel loss (``sampler: proposal``, the
    default; mip-NeRF 360) or from the main density field itself, forward only, without gradient
-   (``sampler: field``: no second grid, 0.4-1 dB worse on the built-in scene, docs/backbones.md).
+   (``sampler: field``: no second grid, 0.06 dB behind on the built-in scene, docs/backbones.md).
    Midpoints in unoccupied cells get density 0 without a lookup;
 2. main samples: ``num_samples`` intervals drawn by inverse-CDF sampling of the sampler's weights, a
    fraction ``pdf_padding`` (0.8) of each ray's mass spread uniformly over the depths the sampler has not
