@@ -22,6 +22,7 @@ from dofnerf.dof.head import ScatterHead, k_factor_for_units, lens_disparity
 from dofnerf.dof.init import (
     candidate_grid,
     grid_search_lens,
+    pair_max_radius,
     prefer_in_focus,
     refined_focus_candidates,
     refined_K_candidates,
@@ -318,9 +319,8 @@ class DofNerfModule(L.LightningModule):
         else:
             lo, hi = 1.0 / float(info.far), 1.0 / float(info.near)  # the loaders reject bounds <= 0
         bounds = lens_disparity(torch.tensor([lo, hi]), units=self.head.units, ndc_near=float(info.ndc_near))
-        focus = self.lens.focus_disparity().float().cpu()
-        reach = torch.maximum((focus - bounds.min()).abs(), (bounds.max() - focus).abs())
-        return self.lens.K().float().cpu().abs() * reach
+        lens_pairs = torch.stack([self.lens.K().float().cpu(), self.lens.focus_disparity().float().cpu()], dim=1)
+        return pair_max_radius(bounds, lens_pairs)
 
     def _required_batch(self, step: int, device: torch.device) -> dict:
         """Batch entries the backbone declares in ``required_batch_keys`` (e.g. DS-NeRF's sparse depth)."""

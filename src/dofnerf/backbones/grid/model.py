@@ -292,7 +292,7 @@ class GridBackbone(Backbone):
             if self.proposal is not None:
                 tv = tv + self.proposal.field.total_variation()
             losses["tv"] = self.tv_weight * tv
-        if self.distortion_weight > 0 and "weights" in ex:
+        if self.distortion_weight > 0:
             losses["distortion"] = self.distortion_weight * distortion_loss(
                 ex["weights"], ex["s_edges"]
             ).mean()
