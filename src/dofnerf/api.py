@@ -143,6 +143,12 @@ class Backbone(nn.Module):
         """Parameter groups by name; each name may get its own learning rate in config."""
         return {"field": [p for p in self.parameters() if p.requires_grad]}
 
+    def adam_defaults(self) -> dict[str, Any]:
+        """Adam settings for this backbone's groups, ``{"betas": (b1, b2), "eps": e}`` or a subset;
+        ``train.adam_betas`` / ``train.adam_eps`` override them and the framework's (0.9, 0.999) and
+        1e-8 fill what is missing. The lens group always keeps the framework's settings."""
+        return {}
+
     def extra_losses(
         self, output: RenderOutput, batch: Mapping[str, Any], *, step: int
     ) -> dict[str, Tensor]:

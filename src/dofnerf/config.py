@@ -174,6 +174,15 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_positive_int(cfg, "train.lr_decay_steps")
     require_positive_float(cfg, "train.lr_decay_factor")
     require_positive_float(cfg, "train.grad_clip", allow_none=True)
+    require_positive_float(cfg, "train.adam_eps", allow_none=True)
+    betas = cfg.train.get("adam_betas")
+    if betas is not None:
+        ok = OmegaConf.is_list(betas) and len(betas) == 2 and all(
+            isinstance(b, (int, float)) and not isinstance(b, bool) and 0.0 <= float(b) < 1.0 for b in betas
+        )
+        if not ok:
+            shown = OmegaConf.to_container(betas) if OmegaConf.is_config(betas) else betas
+            raise ConfigError(f"train.adam_betas={shown!r}: expected [beta1, beta2], each in [0, 1)")
     require_positive_int(cfg, "eval.chunk_rays")
     require_positive_int(cfg, "eval.curve_every")
     require_positive_int(cfg, "eval.curve_views", allow_zero=True)

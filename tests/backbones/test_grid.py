@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from torch import Tensor
 import yaml
 
 from dofnerf.api import Rays, RenderOutput, SceneInfo
@@ -16,6 +17,8 @@ from dofnerf.backbones.grid import fitcheck
 from dofnerf.backbones.grid.field import (
     TriPlaneField,
     is_dyadic_resolution,
+    plane_total_variation,
+    plane_total_variation_reference,
     triplane_features,
     triplane_features_reference,
     upsample_plane,
@@ -160,6 +163,19 @@ def test_interlevel_loss_cases():
     assert torch.isfinite(zero) and float(zero) == 0.0 and INTERLEVEL_EPS > 0
 
 
+def test_plane_total_variation_matches_autograd_reference():
+    g = torch.Generator().manual_seed(3)
+    full = torch.randn(3, 2, 9, 9, generator=g, dtype=torch.float64, requires_grad=True)
+    for planes in (full, full[:, :, ::2, ::2]):  # the coarse-to-fine level reads a strided view
+        fast = plane_total_variation(planes)
+        ref = plane_total_variation_reference(planes)
+        assert torch.allclose(fast, ref, rtol=1e-12, atol=0)
+        (g_fast,) = torch.autograd.grad(fast * 3.0, full)
+        (g_ref,) = torch.autograd.grad(ref * 3.0, full)
+        assert torch.allclose(g_fast, g_ref, rtol=1e-10, atol=1e-14)
+    assert torch.autograd.gradcheck(plane_total_variation, (torch.randn(2, 4, 5, dtype=torch.float64, requires_grad=True),))
+
+
 def test_cell_indices_match_reference():
     g = torch.Generator().manual_seed(0)
     pts = torch.rand(40, 3, generator=g) * 2.6 - 1.3  # outside points clamp to border cells
@@ -176,6 +192,43 @@ def test_occupancy_update_marks_dense_half():
     # the EMA keeps a cell occupied for a while after its density drops
     grid.update(lambda p: torch.zeros(p.shape[0]))
     assert torch.equal(grid.occupied, centres[:, 0] > 0)
+
+
+def test_cell_centres_invert_cell_indices():
+    grid = OccupancyGrid(BBOX, resolution=5)
+    assert torch.equal(cell_indices(grid.cell_centres(), BBOX, 5), torch.arange(125))
+    some = torch.tensor([0, 7, 31, 124])
+    assert torch.equal(grid.cell_centres(some), grid.cell_centres()[some])
+
+
+def test_occupancy_update_in_parts_refreshes_each_cell_once_per_cycle():
+    parts = 4
+    grid = OccupancyGrid(BBOX, resolution=6, ema_decay=0.9, alpha_threshold=0.01, num_parts=parts)
+    full = OccupancyGrid(BBOX, resolution=6, ema_decay=0.9, alpha_threshold=0.01)
+    seen: list[Tensor] = []
+
+    def density(p: Tensor) -> Tensor:
+        seen.append(cell_indices(p, BBOX, 6))
+        return torch.where(p[:, 0] > 0, 100.0, 0.0)
+
+    grid.update(density)  # the first update evaluates every cell
+    assert torch.equal(seen[-1], torch.arange(216))
+    full.update(density)
+    assert torch.equal(grid.occupied, full.occupied)
+    refreshed = []
+    for _ in range(parts):
+        grid.update(density)
+        refreshed.append(seen[-1])
+    assert [int(r.numel()) for r in refreshed] == [216 // parts] * parts
+    assert torch.equal(torch.sort(torch.cat(refreshed)).values, torch.arange(216))
+    # every cell decays at every update; the refreshed ones then take the max with the new value, so a
+    # dense cell of subset k was last reset to 100 at update k of the cycle and has decayed since
+    for _ in range(parts):
+        full.update(density)
+    since_refresh = parts - 1 - torch.arange(216) % parts
+    expected = torch.where(full.density_ema > 0, 100.0 * 0.9 ** since_refresh.double(), 0.0).float()
+    assert torch.allclose(grid.density_ema, expected)
+    assert torch.equal(grid.occupied, full.occupied)
 
 
 def test_occupancy_mean_threshold_keeps_young_field():

@@ -239,3 +239,31 @@ def test_run_config_without_aperture_param_loads_as_softplus(tmp_path):
     scene = load_scene_from_config(cfg.data)
     module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
     assert module.lens.aperture_param == "softplus"
+
+
+def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_path):
+    """Backbone groups get Backbone.adam_defaults() (the grid: instant-ngp's beta2 0.99, eps 1e-15) unless
+    train.adam_betas / train.adam_eps say otherwise; the lens group keeps the framework's settings;
+    Adam runs fused on CPU."""
+    from dofnerf.config import plain_config
+    from dofnerf.data.from_config import load_scene_from_config
+    from dofnerf.lit.module import FRAMEWORK_ADAM, DofNerfModule
+    from dofnerf.lit.run import scene_info_for
+
+    def groups(*overrides):
+        cfg = compose(smoke_overrides(tmp_path, *overrides))
+        scene = load_scene_from_config(cfg.data)
+        module = DofNerfModule(plain_config(cfg, skip=("hydra", "run_name")), scene_info_for(scene),
+                               scene.num_images)
+        opt = module.configure_optimizers()
+        assert opt.defaults["fused"]
+        return {g["name"]: (tuple(g["betas"]), g["eps"]) for g in opt.param_groups}
+
+    nerf = groups()
+    assert set(nerf.values()) == {(FRAMEWORK_ADAM["betas"], FRAMEWORK_ADAM["eps"])}
+    grid = groups("backbone=grid")
+    assert grid["lens"] == (FRAMEWORK_ADAM["betas"], FRAMEWORK_ADAM["eps"])
+    assert {v for k, v in grid.items() if k != "lens"} == {((0.9, 0.99), 1e-15)}
+    custom = groups("backbone=grid", "train.adam_betas=[0.8,0.95]", "train.adam_eps=1e-6")
+    assert {v for k, v in custom.items() if k != "lens"} == {((0.8, 0.95), 1e-6)}
+    assert custom["lens"] == grid["lens"]

@@ -86,6 +86,9 @@ INVALID_NUMBERS = [
     ("train.lr=true", "train.lr"),  # a boolean is not a number (float(True) would read as 1.0)
     ("lens.init_K=false", "lens.init_K"),
     ("data.scene=nope", "data.scene"),  # named by its config key, with the valid scenes
+    ("train.adam_betas=[0.9,1.5]", "train.adam_betas"),
+    ("train.adam_betas=[0.9]", "train.adam_betas"),
+    ("train.adam_eps=-1e-8", "train.adam_eps"),
 ]
 #: The subset also run through the real CLI (one per place the check lives: config validation, the
 #: scene-size check after loading, the backbone's own constructor check, the DoF method's keys).
@@ -139,6 +142,7 @@ NUMERIC_KEYS = {
     "train.joint_lr": ("float", False, True),
     "train.lr_decay_factor": ("float", False, False),
     "train.grad_clip": ("float", False, True),
+    "train.adam_eps": ("float", False, True),
     "method.gamma": ("float", False, False),
     "method.in_focus_radius_px": ("float", True, False),
     "lens.lr": ("float", False, False),

@@ -17,7 +17,7 @@ import torch
 
 from dofnerf.config import compose
 from dofnerf.io import atomic_write_bytes
-from dofnerf.lit.module import NonFiniteError
+from dofnerf.lit.module import NonFiniteError, first_nonfinite
 from dofnerf.lit.run import train_run
 
 from tests.integration.conftest import smoke_overrides
@@ -46,6 +46,40 @@ def test_watchdog_stops_on_first_nonfinite_loss(tmp_path, monkeypatch):
     assert "debug checkpoint" in message
     assert list(Path(str(cfg.hydra.run.dir)).rglob("debug-nonfinite-step2.ckpt"))
     assert not (Path(str(cfg.hydra.run.dir)) / "metrics.json").exists()
+
+
+def test_first_nonfinite_names_the_tensor_and_ignores_an_overflowing_sum():
+    finite = ("a", torch.ones(4))
+    assert first_nonfinite([]) is None
+    assert first_nonfinite([finite, ("b", torch.zeros(2, 3))]) is None
+    assert first_nonfinite([finite, ("b", torch.tensor([1.0, float("nan")]))]) == "b"
+    assert first_nonfinite([("c", torch.tensor([float("inf")])), ("d", torch.tensor([float("-inf")]))]) == "c"
+    # the guarded case of the fast path: finite values whose total overflows float32 are not reported
+    huge = torch.full((4,), 3.0e38)
+    assert not torch.isfinite(huge.sum())
+    assert first_nonfinite([("big", huge), finite]) is None
+
+
+def test_watchdog_stops_on_first_nonfinite_gradient(tmp_path, monkeypatch):
+    from dofnerf.backbones.nerf.model import NeRFBackbone
+
+    original = NeRFBackbone.forward
+    calls = {"n": 0}
+
+    def poisoned(self, rays, *, training=False):
+        out = original(self, rays, training=training)
+        if training:
+            calls["n"] += 1
+            if calls["n"] >= 2:  # finite forward, NaN gradient: x * sqrt(x - x) at 0 has d/dx = nan
+                zero = out.rgb - out.rgb.detach()
+                out.rgb = out.rgb + (zero.abs() + 0.0).sqrt() * 0.0
+        return out
+
+    monkeypatch.setattr(NeRFBackbone, "forward", poisoned)
+    cfg = compose(smoke_overrides(tmp_path))
+    with pytest.raises(NonFiniteError) as info:
+        train_run(cfg)
+    assert "step 1" in str(info.value) and "gradient of backbone." in str(info.value)
 
 
 def _train_cmd(tmp_path: Path, *extra: str) -> list[str]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Optional
+from typing import Any, Iterable, Optional
 
 import lightning as L
 import torch
@@ -52,6 +52,50 @@ PROBE_REPEATS = 7
 
 class NonFiniteError(DofnerfError):
     """Raised by the watchdog on the first non-finite loss or gradient."""
+
+
+#: Adam's settings where neither the backbone (``Backbone.adam_defaults``) nor the config says otherwise
+#: (NeRF's; the lens group always uses them).
+FRAMEWORK_ADAM: dict[str, Any] = {"betas": (0.9, 0.999), "eps": 1e-8}
+
+
+def backbone_adam_settings(backbone: Backbone, train: dict) -> dict[str, Any]:
+    """Adam betas and eps of the backbone's groups: ``train.adam_betas`` / ``train.adam_eps`` where set,
+    else the backbone's ``adam_defaults()``, else :data:`FRAMEWORK_ADAM`."""
+    settings = {**FRAMEWORK_ADAM, **(getattr(backbone, "adam_defaults", dict)() or {})}
+    if train.get("adam_betas") is not None:
+        settings["betas"] = tuple(float(b) for b in train["adam_betas"])
+    if train.get("adam_eps") is not None:
+        settings["eps"] = float(train["adam_eps"])
+    settings["betas"] = tuple(float(b) for b in settings["betas"])
+    return settings
+
+
+def _fused_adam_supported(groups: list[dict]) -> bool:
+    """Whether Adam's fused kernel (one pass over all parameters; same update as the per-tensor loop,
+    about 2x cheaper on CPU for the grid backbone's many small tensors) applies: floating-point
+    parameters on CPU or CUDA."""
+    params = [p for g in groups for p in g["params"]]
+    return bool(params) and all(p.device.type in ("cpu", "cuda") and p.is_floating_point() for p in params)
+
+
+def first_nonfinite(named: Iterable[tuple[str, Tensor]]) -> Optional[str]:
+    """Name of the first tensor holding a NaN or an infinity, or None when all are finite.
+
+    Fast path: one sum per tensor and one finiteness test of their total (a NaN or an infinity anywhere
+    makes the total non-finite). Only when the total is non-finite are the tensors checked one by one,
+    element-wise, so finite values whose sum overflows float range are not reported.
+    """
+    named = list(named)
+    if not named:
+        return None
+    total = torch.stack([t.detach().sum(dtype=torch.float32) for _, t in named]).sum()
+    if bool(torch.isfinite(total)):
+        return None
+    for name, tensor in named:
+        if not bool(torch.isfinite(tensor).all()):
+            return name
+    return None
 
 
 def _sync(device: torch.device) -> None:
@@ -126,9 +170,12 @@ class DofNerfModule(L.LightningModule):
             lens_params = self.lens.param_groups()["lens"]
             if lens_params:
                 groups.append({"params": lens_params, "name": "lens", "base_lr": float(self.cfg["lens"]["lr"])})
+        backbone_adam = backbone_adam_settings(self.backbone, train)
         for g in groups:
             g["lr"] = g["base_lr"]
-        return torch.optim.Adam(groups, betas=(0.9, 0.999), eps=1e-8)
+            if g["name"] != "lens":
+                g.update(backbone_adam)
+        return torch.optim.Adam(groups, fused=_fused_adam_supported(groups), **FRAMEWORK_ADAM)
 
     def _set_learning_rates(self, optimizer: torch.optim.Optimizer, step: int) -> dict[str, float]:
         train = self.cfg["train"]
@@ -390,10 +437,9 @@ class DofNerfModule(L.LightningModule):
             names = [k for k, v in parts.items() if not torch.isfinite(v)]
             bad = f"loss ({', '.join(names) or 'total'}) = {float(loss)}"
         else:
-            for name, param in self.named_parameters():
-                if param.grad is not None and not torch.isfinite(param.grad).all():
-                    bad = f"gradient of {name}"
-                    break
+            name = first_nonfinite((n, p.grad) for n, p in self.named_parameters() if p.grad is not None)
+            if name is not None:
+                bad = f"gradient of {name}"
         if bad is None:
             return
         path = None

@@ -50,6 +50,42 @@ def normalise_points(points: Tensor, bbox: Tensor) -> Tensor:
     return (points - lo) * (2.0 / (hi - lo)) - 1.0
 
 
+#: ``coords[:, PLANE_COLUMNS].view(P, 3, 2)`` holds each plane's (u, v) pair (one gather for all planes).
+PLANE_COLUMNS: tuple[int, ...] = tuple(axis for pair in PLANE_AXES for axis in pair)
+
+
+def plane_grid(coords: Tensor) -> Tensor:
+    """The ``grid_sample`` sampling grid of the three planes.
+
+    Args:
+        coords: (P, 3) normalised coordinates.
+    Returns:
+        (3, 1, P, 2): plane k gets (u, v) = (coords[:, a], coords[:, b]) for (a, b) = PLANE_AXES[k].
+    """
+    if coords.dim() != 2 or coords.shape[1] != 3:
+        raise ValueError(f"coords must be (P, 3), got {tuple(coords.shape)}")
+    return coords[:, list(PLANE_COLUMNS)].view(-1, 3, 2).transpose(0, 1).unsqueeze(1)
+
+
+def triplane_features_on_grid(planes: Tensor, grid: Tensor) -> Tensor:
+    """Hadamard product of the three bilinear plane lookups at a precomputed :func:`plane_grid`.
+
+    Args:
+        planes: (3, C, R, R) feature planes xy, xz, yz (height axis = second coordinate of the pair).
+        grid: (3, 1, P, 2) from :func:`plane_grid` (shared by every scale of a field).
+    Returns:
+        (P, C) features.
+    """
+    if planes.dim() != 4 or planes.shape[0] != 3:
+        raise ValueError(f"planes must be (3, C, R, R), got {tuple(planes.shape)}")
+    sampled = F.grid_sample(planes, grid.to(planes.dtype), mode="bilinear", padding_mode="border",
+                            align_corners=True)
+    # (3, C, P) -> three (C, P); unbind's backward stacks the three gradients in one pass, where three
+    # selects would each allocate and fill a (3, C, P) gradient and autograd would sum them
+    xy, xz, yz = sampled[:, :, 0, :].unbind(0)
+    return (xy * xz * yz).transpose(0, 1)
+
+
 def triplane_features(planes: Tensor, coords: Tensor) -> Tensor:
     """Hadamard product of the three bilinear plane lookups.
 
@@ -61,14 +97,7 @@ def triplane_features(planes: Tensor, coords: Tensor) -> Tensor:
     """
     if planes.dim() != 4 or planes.shape[0] != 3:
         raise ValueError(f"planes must be (3, C, R, R), got {tuple(planes.shape)}")
-    if coords.dim() != 2 or coords.shape[1] != 3:
-        raise ValueError(f"coords must be (P, 3), got {tuple(coords.shape)}")
-    # (3, 1, P, 2): plane k gets (u, v) = (coords[:, a], coords[:, b])
-    grid = torch.stack([coords[:, [a, b]] for a, b in PLANE_AXES], dim=0).unsqueeze(1)
-    grid = grid.to(planes.dtype)
-    sampled = F.grid_sample(planes, grid, mode="bilinear", padding_mode="border", align_corners=True)
-    sampled = sampled[:, :, 0, :]  # (3, C, P)
-    return (sampled[0] * sampled[1] * sampled[2]).transpose(0, 1)
+    return triplane_features_on_grid(planes, plane_grid(coords))
 
 
 def triplane_features_reference(planes: Tensor, coords: Tensor) -> Tensor:
@@ -116,17 +145,56 @@ def upsample_plane(plane: Tensor, resolution: int) -> Tensor:
     return up.reshape(*lead, resolution, resolution)
 
 
-def plane_total_variation(planes: Tensor) -> Tensor:
-    """Mean squared difference of neighbouring nodes along both plane axes.
+def plane_total_variation_reference(planes: Tensor) -> Tensor:
+    """Mean squared difference of neighbouring nodes along both plane axes (autograd reference of
+    :func:`plane_total_variation`).
 
     Args:
-        planes: (3, C, R, R).
+        planes: (..., R_v, R_u) with R_v, R_u >= 2.
     Returns:
         () scalar.
     """
     dv = planes[..., 1:, :] - planes[..., :-1, :]
     du = planes[..., :, 1:] - planes[..., :, :-1]
     return dv.square().mean() + du.square().mean()
+
+
+class _PlaneTotalVariation(torch.autograd.Function):
+    """:func:`plane_total_variation_reference` with its gradient in closed form: for ``d = p[i+1] - p[i]``
+    along an axis with ``n`` differences, ``d mean(d^2) / d p[i] = 2 (d[i-1] - d[i]) / n``. One pass for
+    the value and one for the gradient instead of autograd's slice, square and mean nodes (the TV runs
+    on every plane at every step, a tenth of a CPU step with autograd)."""
+
+    @staticmethod
+    def forward(ctx, planes: Tensor) -> Tensor:
+        dv = planes[..., 1:, :] - planes[..., :-1, :]
+        du = planes[..., :, 1:] - planes[..., :, :-1]
+        ctx.save_for_backward(dv, du)
+        ctx.planes_shape = planes.shape
+        return dv.square().mean() + du.square().mean()
+
+    @staticmethod
+    def backward(ctx, grad_value: Tensor) -> Tensor:
+        dv, du = ctx.saved_tensors
+        dv = dv * (2.0 * grad_value / dv.numel())
+        du = du * (2.0 * grad_value / du.numel())
+        grad = dv.new_zeros(ctx.planes_shape)
+        grad[..., 1:, :] += dv
+        grad[..., :-1, :] -= dv
+        grad[..., :, 1:] += du
+        grad[..., :, :-1] -= du
+        return grad
+
+
+def plane_total_variation(planes: Tensor) -> Tensor:
+    """Mean squared difference of neighbouring nodes along both plane axes (closed-form gradient).
+
+    Args:
+        planes: (..., R_v, R_u) with R_v, R_u >= 2 (a strided view is fine).
+    Returns:
+        () scalar, equal to :func:`plane_total_variation_reference` (tested, values and gradients).
+    """
+    return _PlaneTotalVariation.apply(planes)
 
 
 class TriPlaneField(nn.Module):
@@ -194,8 +262,8 @@ class TriPlaneField(nn.Module):
 
     def forward(self, points: Tensor) -> Tensor:
         """Features of (P, 3) ray-space points: (P, output_dim)."""
-        coords = normalise_points(points, self.bbox.to(points.dtype))
-        feats = [triplane_features(p.contiguous(), coords) for p in self.effective_planes()]
+        grid = plane_grid(normalise_points(points, self.bbox.to(points.dtype)))
+        feats = [triplane_features_on_grid(p.contiguous(), grid) for p in self.effective_planes()]
         return feats[0] if len(feats) == 1 else torch.cat(feats, dim=-1)
 
     @torch.no_grad()

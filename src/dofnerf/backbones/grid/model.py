@@ -58,6 +58,13 @@ from dofnerf.ops.volume import (
 #: Tuned on the built-in default scene with the fit check (docs/backbones.md, "Parameter groups").
 DEFAULT_LRS: dict[str, float] = {"field": 3.6e-2, "decoder": 6e-3, "proposal": 3.6e-2}
 
+#: Adam settings of the grid's groups (instant-ngp's): beta2 0.99 follows the second moment of a grid node
+#: within about a hundred steps (0.999 remembers the large gradients of the first steps for about 1000,
+#: most of a CPU run), and eps 1e-15 stays below the gradient of a rarely hit node, where 1e-8 would damp
+#: its updates. The fit check always used them; on the built-in default scene they give +0.03 dB at steps
+#: 500-600 of a grid_cpu run over NeRF's (0.999, 1e-8) (docs/backbones.md).
+GRID_ADAM: dict[str, Any] = {"betas": (0.9, 0.99), "eps": 1e-15}
+
 #: Smallest ray length (far - near, ray-parameter units) by which the distortion loss's sample edges are
 #: normalised to [0, 1]; guards a division by zero on a degenerate ray with near == far.
 MIN_RAY_SPAN = 1e-6
@@ -136,6 +143,8 @@ class GridBackbone(Backbone):
         proposal_resolution, proposal_features, proposal_hidden: the proposal grid (``sampler: proposal``).
         occupancy: whether to use the occupancy grid; occupancy_resolution: its cells per axis;
         occupancy_update_every / occupancy_warmup_steps: update cadence and first update step;
+        occupancy_update_parts: an update after the first refreshes one of this many interleaved cell
+            subsets (every cell decays at every update), so each costs ``1 / parts`` of a full pass;
         occupancy_ema_decay, occupancy_alpha_threshold: see :class:`OccupancyGrid`.
         min_proposal_weight: main samples on which the sampler puts less weight are skipped.
         min_color_weight: main samples with a smaller compositing weight get no colour evaluation.
@@ -149,7 +158,7 @@ class GridBackbone(Backbone):
     def __init__(
         self,
         scene_info: SceneInfo,
-        resolutions: Sequence[int] = (33, 65),
+        resolutions: Sequence[int] = (17, 65),
         base_resolution: int = 17,
         upsample_steps: Sequence[int] = (100, 200),
         density_features: int = 8,
@@ -168,6 +177,7 @@ class GridBackbone(Backbone):
         occupancy: bool = True,
         occupancy_resolution: int = 64,
         occupancy_update_every: int = 16,
+        occupancy_update_parts: int = 4,
         occupancy_warmup_steps: int = 128,
         occupancy_ema_decay: float = 0.95,
         occupancy_alpha_threshold: float = 0.01,
@@ -189,7 +199,8 @@ class GridBackbone(Backbone):
             num_samples=num_samples, pdf_padding=pdf_padding, proposal_resolution=proposal_resolution,
             proposal_features=proposal_features, proposal_hidden=proposal_hidden,
             occupancy_resolution=occupancy_resolution, occupancy_update_every=occupancy_update_every,
-            occupancy_warmup_steps=occupancy_warmup_steps, occupancy_ema_decay=occupancy_ema_decay,
+            occupancy_update_parts=occupancy_update_parts, occupancy_warmup_steps=occupancy_warmup_steps,
+            occupancy_ema_decay=occupancy_ema_decay,
             occupancy_alpha_threshold=occupancy_alpha_threshold,
             min_proposal_weight=min_proposal_weight, min_color_weight=min_color_weight,
             interlevel_weight=interlevel_weight, tv_weight=tv_weight, distortion_weight=distortion_weight,
@@ -224,7 +235,8 @@ class GridBackbone(Backbone):
         )
         self.use_occupancy = bool(occupancy)
         self.occupancy = OccupancyGrid(
-            bbox, int(occupancy_resolution), float(occupancy_ema_decay), float(occupancy_alpha_threshold)
+            bbox, int(occupancy_resolution), float(occupancy_ema_decay), float(occupancy_alpha_threshold),
+            num_parts=int(occupancy_update_parts),
         )
         self.occupancy_update_every = int(occupancy_update_every)
         self.occupancy_warmup_steps = int(occupancy_warmup_steps)
@@ -255,6 +267,11 @@ class GridBackbone(Backbone):
     def default_lrs() -> dict[str, float]:
         """Suggested Adam learning rate per parameter group (used where config sets none)."""
         return dict(DEFAULT_LRS)
+
+    @staticmethod
+    def adam_defaults() -> dict[str, Any]:
+        """Adam settings of the grid's groups: ``GRID_ADAM`` (instant-ngp's)."""
+        return dict(GRID_ADAM)
 
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
         groups = {
@@ -399,7 +416,8 @@ def _check_config(**cfg: Any) -> None:
         need(ok, key, "a positive integer" if low == 1 else f"an integer >= {low}")
 
     for key in ("density_features", "appearance_features", "hidden", "num_coarse_samples", "num_samples",
-                "proposal_features", "proposal_hidden", "occupancy_resolution", "occupancy_update_every"):
+                "proposal_features", "proposal_hidden", "occupancy_resolution", "occupancy_update_every",
+                "occupancy_update_parts"):
         int_at_least(key, 1)
     for key in ("dir_freqs", "density_hidden", "occupancy_warmup_steps"):
         int_at_least(key, 0)

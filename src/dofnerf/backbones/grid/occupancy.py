@@ -1,7 +1,11 @@
 """An occupancy grid over the scene box: an EMA of the field's density per cell, used to skip samples.
 
-instant-ngp / nerfacc style. Every ``update_every`` training steps the field's density is evaluated at
-one uniformly jittered point in every cell; the cell's value becomes ``max(decay * old, new)``. A cell
+instant-ngp / nerfacc style. Every ``update_every`` training steps every cell's stored value decays,
+``decay * old``, and the field's density is evaluated at one uniformly jittered point in a share of the
+cells; those cells' values become ``max(decay * old, new)``. The share is one of ``num_parts``
+interleaved subsets (cells ``i`` with ``i % num_parts == k``, ``k`` rotating), so a cell is refreshed
+every ``num_parts`` updates and an update costs ``1 / num_parts`` of a full pass; the first update
+evaluates every cell (until then every cell counts as occupied). A cell
 is occupied when its value exceeds ``min(density_threshold, mean value)`` (the mean keeps a young field,
 whose densities are all low, from being culled entirely). Samples in unoccupied cells are not sent to
 the field: their density is taken as 0.
@@ -54,10 +58,16 @@ class OccupancyGrid(nn.Module):
         resolution: cells per axis.
         ema_decay: per-update decay of the stored density before the max with the new value.
         alpha_threshold: opacity across one cell below which the cell counts as empty.
+        num_parts: interleaved cell subsets; an update after the first refreshes one of them.
     """
 
     def __init__(
-        self, bbox: Tensor, resolution: int = 64, ema_decay: float = 0.95, alpha_threshold: float = 0.01
+        self,
+        bbox: Tensor,
+        resolution: int = 64,
+        ema_decay: float = 0.95,
+        alpha_threshold: float = 0.01,
+        num_parts: int = 1,
     ) -> None:
         super().__init__()
         if resolution < 1:
@@ -66,6 +76,9 @@ class OccupancyGrid(nn.Module):
             raise ValueError(f"occupancy ema_decay must be in [0, 1), got {ema_decay}")
         if not 0.0 < alpha_threshold < 1.0:
             raise ValueError(f"occupancy alpha_threshold must be in (0, 1), got {alpha_threshold}")
+        if num_parts < 1:
+            raise ValueError(f"occupancy num_parts must be >= 1, got {num_parts}")
+        self.num_parts = int(num_parts)
         self.resolution = int(resolution)
         self.ema_decay = float(ema_decay)
         bbox = torch.as_tensor(bbox, dtype=torch.float32).clone()
@@ -82,30 +95,45 @@ class OccupancyGrid(nn.Module):
         """Whether each (P, 3) point lies in an occupied cell: (P,) bool."""
         return self.occupied[cell_indices(points, self.bbox, self.resolution)]
 
-    def cell_centres(self) -> Tensor:
-        """(R**3, 3) centres of the cells, in flat-index order."""
+    def cell_centres(self, cells: Tensor | None = None) -> Tensor:
+        """(C, 3) centres of the cells with flat indices ``cells`` (C,) (default: all, in flat order);
+        the inverse of :func:`cell_indices`."""
         r = self.resolution
-        ar = (torch.arange(r, device=self.bbox.device, dtype=self.bbox.dtype) + 0.5) / r
-        gx, gy, gz = torch.meshgrid(ar, ar, ar, indexing="ij")
-        unit = torch.stack([gx, gy, gz], dim=-1).reshape(-1, 3)
+        if cells is None:
+            cells = torch.arange(r**3, device=self.bbox.device)
+        ijk = torch.stack([cells // (r * r), (cells // r) % r, cells % r], dim=-1)
+        unit = (ijk.to(self.bbox.dtype) + 0.5) / r
         return self.bbox[0] + unit * (self.bbox[1] - self.bbox[0])
+
+    def cells_to_refresh(self) -> Tensor:
+        """Flat indices of the cells the next update evaluates: all of them at the first update, else
+        the interleaved subset ``num_updates % num_parts`` (cells ``i`` with ``i % num_parts == k``)."""
+        total = self.resolution**3
+        if self.num_parts == 1 or int(self.num_updates) == 0:
+            return torch.arange(total, device=self.bbox.device)
+        k = int(self.num_updates - 1) % self.num_parts
+        return torch.arange(k, total, self.num_parts, device=self.bbox.device)
 
     @torch.no_grad()
     def update(self, density_fn: Callable[[Tensor], Tensor], generator: torch.Generator | None = None) -> None:
-        """Evaluate ``density_fn`` ((P, 3) -> (P,)) at a jittered point of every cell and update.
+        """Decay every cell, evaluate ``density_fn`` ((P, 3) -> (P,)) at a jittered point of each cell of
+        :meth:`cells_to_refresh` and take the max there; then re-threshold.
 
         The jitter uses ``generator`` (or the global RNG).
         """
         r = self.resolution
         extent = self.bbox[1] - self.bbox[0]
-        centres = self.cell_centres()
+        cells = self.cells_to_refresh()
+        centres = self.cell_centres(cells)
         jitter = torch.rand(
             centres.shape, generator=generator, device=centres.device, dtype=centres.dtype
         )
         points = centres + (jitter - 0.5) * extent / r
-        new = torch.cat([density_fn(points[i : i + UPDATE_CHUNK]).reshape(-1) for i in range(0, r**3, UPDATE_CHUNK)])
+        count = points.shape[0]
+        new = torch.cat([density_fn(points[i : i + UPDATE_CHUNK]).reshape(-1) for i in range(0, count, UPDATE_CHUNK)])
         new = new.to(self.density_ema.dtype)
-        self.density_ema.copy_(torch.maximum(self.density_ema * self.ema_decay, new))
+        self.density_ema.mul_(self.ema_decay)
+        self.density_ema[cells] = torch.maximum(self.density_ema[cells], new)
         threshold = min(self.density_threshold, float(self.density_ema.mean()))
         self.occupied.copy_(self.density_ema > threshold)
         self.num_updates += 1

@@ -9,6 +9,8 @@ train:
   batch_rays: 512
   lr_decay_steps: 1200
 eval:
-  curve_every: 100
+  # 24 curve points over the run (NeRF's cpu profile has 12 over 3000 steps): the time to reach a PSNR is
+  # read to 50 steps (about 2 s) instead of 100
+  curve_every: 50
 checkpoint:
   every_steps: 300

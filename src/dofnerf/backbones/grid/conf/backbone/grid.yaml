@@ -6,9 +6,10 @@
 # rates per parameter group (field / decoder / proposal) come from GridBackbone.default_lrs().
 _target_: dofnerf.backbones.grid.model.GridBackbone
 # tri-plane fields: final resolution per scale, each (base_resolution - 1) * 2**k + 1
-resolutions: [33, 65]
+resolutions: [17, 65]
 base_resolution: 17
-# coarse-to-fine: the level goes up by one at each of these steps (17 -> 33 -> 65)
+# coarse-to-fine: the level goes up by one at each of these steps (the 65 scale reads 17 -> 33 -> 65;
+# the 17 scale stays at 17)
 upsample_steps: [100, 200]
 density_features: 8
 appearance_features: 16
@@ -29,6 +30,8 @@ proposal_hidden: 16
 occupancy: true
 occupancy_resolution: 64
 occupancy_update_every: 16
+# an update after the first refreshes one of this many interleaved cell subsets (each cell every 64 steps)
+occupancy_update_parts: 4
 occupancy_warmup_steps: 128
 occupancy_ema_decay: 0.95
 occupancy_alpha_threshold: 0.01
