@@ -23,7 +23,8 @@ from dofnerf.lit.run import train_run
 from tests.integration.conftest import smoke_overrides
 
 
-def test_watchdog_stops_on_first_nonfinite_loss(tmp_path, monkeypatch):
+def _poison_nerf_training_forward(monkeypatch, from_call: int, poison) -> None:
+    """From the ``from_call``-th training forward on, NeRF's rgb goes through ``poison``."""
     from dofnerf.backbones.nerf.model import NeRFBackbone
 
     original = NeRFBackbone.forward
@@ -33,11 +34,15 @@ def test_watchdog_stops_on_first_nonfinite_loss(tmp_path, monkeypatch):
         out = original(self, rays, training=training)
         if training:
             calls["n"] += 1
-            if calls["n"] >= 3:
-                out.rgb = out.rgb * float("nan")
+            if calls["n"] >= from_call:
+                out.rgb = poison(out.rgb)
         return out
 
     monkeypatch.setattr(NeRFBackbone, "forward", poisoned)
+
+
+def test_watchdog_stops_on_first_nonfinite_loss(tmp_path, monkeypatch):
+    _poison_nerf_training_forward(monkeypatch, 3, lambda rgb: rgb * float("nan"))
     cfg = compose(smoke_overrides(tmp_path))
     with pytest.raises(NonFiniteError) as info:
         train_run(cfg)
@@ -61,21 +66,8 @@ def test_first_nonfinite_names_the_tensor_and_ignores_an_overflowing_sum():
 
 
 def test_watchdog_stops_on_first_nonfinite_gradient(tmp_path, monkeypatch):
-    from dofnerf.backbones.nerf.model import NeRFBackbone
-
-    original = NeRFBackbone.forward
-    calls = {"n": 0}
-
-    def poisoned(self, rays, *, training=False):
-        out = original(self, rays, training=training)
-        if training:
-            calls["n"] += 1
-            if calls["n"] >= 2:  # finite forward, NaN gradient: x * sqrt(x - x) at 0 has d/dx = nan
-                zero = out.rgb - out.rgb.detach()
-                out.rgb = out.rgb + (zero.abs() + 0.0).sqrt() * 0.0
-        return out
-
-    monkeypatch.setattr(NeRFBackbone, "forward", poisoned)
+    # a finite forward with a NaN gradient: sqrt(|x - x|) * 0 at 0 has derivative 0 * inf = nan
+    _poison_nerf_training_forward(monkeypatch, 2, lambda rgb: rgb + (rgb - rgb.detach()).abs().sqrt() * 0.0)
     cfg = compose(smoke_overrides(tmp_path))
     with pytest.raises(NonFiniteError) as info:
         train_run(cfg)
