@@ -64,7 +64,7 @@ def backbone_adam_settings(backbone: Backbone, train: dict) -> dict[str, Any]:
     else the backbone's ``adam_defaults()``, else :data:`FRAMEWORK_ADAM`."""
     settings = {**FRAMEWORK_ADAM, **(getattr(backbone, "adam_defaults", dict)() or {})}
     if train.get("adam_betas") is not None:
-        settings["betas"] = tuple(float(b) for b in train["adam_betas"])
+        settings["betas"] = train["adam_betas"]
     if train.get("adam_eps") is not None:
         settings["eps"] = float(train["adam_eps"])
     settings["betas"] = tuple(float(b) for b in settings["betas"])

@@ -95,8 +95,6 @@ def triplane_features(planes: Tensor, coords: Tensor) -> Tensor:
     Returns:
         (P, C) features.
     """
-    if planes.dim() != 4 or planes.shape[0] != 3:
-        raise ValueError(f"planes must be (3, C, R, R), got {tuple(planes.shape)}")
     return triplane_features_on_grid(planes, plane_grid(coords))
 
 
