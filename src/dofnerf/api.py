@@ -17,7 +17,7 @@ Conventions (see DESIGN.md, "Units and conventions"):
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
-from typing import Any, ClassVar, Iterable, Mapping
+from typing import Any, ClassVar, Iterable, Mapping, Optional
 
 import torch
 from torch import Tensor, nn
@@ -155,8 +155,12 @@ class Backbone(nn.Module):
         """Backbone-specific loss terms (already weighted), for example DS-NeRF's depth loss."""
         return {}
 
-    def on_train_step(self, step: int) -> None:
-        """Hook called before each training step with the global step."""
+    def on_train_step(self, step: int) -> Optional[bool]:
+        """Hook called before each training step with the global step.
+
+        Return True when the hook changed parameters outside the optimiser (the grid backbone's
+        coarse-to-fine upsampling), so that parameter averages (``train.ema_decay``) restart from the
+        new values; None or False otherwise."""
 
     @torch.no_grad()
     def render_rays_chunked(self, rays: Rays, chunk: int = 4096) -> RenderOutput:

@@ -175,6 +175,9 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_positive_float(cfg, "train.lr_decay_factor")
     require_positive_float(cfg, "train.grad_clip", allow_none=True)
     require_positive_float(cfg, "train.adam_eps", allow_none=True)
+    ema = require_positive_float(cfg, "train.ema_decay", allow_zero=True, allow_none=True)
+    if ema is not None and ema >= 1.0:
+        raise ConfigError(f"train.ema_decay={cfg.train.ema_decay!r}: expected a decay in [0, 1) or null (off)")
     betas = cfg.train.get("adam_betas")
     if betas is not None:
         ok = OmegaConf.is_list(betas) and len(betas) == 2 and all(

@@ -29,6 +29,7 @@ from dofnerf.backbones.grid.proposal import (
     INTERLEVEL_EPS,
     interlevel_loss,
     outer_measure,
+    outer_measure_bounds,
     outer_measure_reference,
 )
 from dofnerf.errors import ConfigError
@@ -46,6 +47,7 @@ TINY = dict(
     dir_freqs=1,
     num_coarse_samples=16,
     num_samples=8,
+    level_sample_fractions=[],  # the final counts at every level (test_level_sample_fractions)
     proposal_resolution=9,
     proposal_features=4,
     proposal_hidden=8,
@@ -93,6 +95,25 @@ def test_triplane_features_match_reference_and_gradcheck():
     p = planes[:, :1, :4, :4].clone().requires_grad_(True)
     c = torch.rand(5, 3, generator=g, dtype=torch.float64) * 1.8 - 0.9
     assert torch.autograd.gradcheck(lambda q: triplane_features(q, c), (p,))
+
+
+def test_triplane_lookup_gradient_matches_autograd_reference():
+    """The hand-written backward of the fused lookup (_TriPlaneLookup) against autograd through the
+    float64 corner-loop reference, several channels, points inside and outside the box, and a strided
+    plane view (the coarse-to-fine levels read one)."""
+    g = torch.Generator().manual_seed(1)
+    full = torch.randn(3, 4, 9, 9, generator=g, dtype=torch.float64, requires_grad=True)
+    coords = torch.rand(40, 3, generator=g, dtype=torch.float64) * 2.4 - 1.2
+    weights = torch.randn(40, 4, generator=g, dtype=torch.float64)
+    for view in (lambda p: p, lambda p: p[:, :, ::2, ::2]):
+        fast = triplane_features(view(full).contiguous(), coords)
+        (grad_fast,) = torch.autograd.grad((fast * weights).sum(), full)
+        ref = triplane_features_reference(view(full), coords)
+        (grad_ref,) = torch.autograd.grad((ref * weights).sum(), full)
+        assert torch.allclose(fast, ref, atol=1e-12)
+        assert torch.allclose(grad_fast, grad_ref, atol=1e-10)
+    with torch.no_grad():  # the no-grad path gives the same values
+        assert torch.allclose(triplane_features(full, coords), triplane_features_reference(full, coords), atol=1e-12)
 
 
 def test_triplane_shape_errors():
@@ -147,6 +168,19 @@ def test_outer_measure_matches_reference():
     t = torch.tensor([[0.0, 0.25, 0.5, 0.75, 1.0]], dtype=torch.float64)
     w = torch.tensor([[0.1, 0.2, 0.3, 0.4]], dtype=torch.float64)
     assert torch.allclose(outer_measure(t, t, w), w)
+    # precomputed bounds (the renderer's search, reused by the interlevel loss) give the same measure
+    bounds = outer_measure_bounds(tq, ts)
+    assert torch.equal(outer_measure(tq, ts, ws, bounds), outer_measure(tq, ts, ws))
+    w_main = torch.rand(6, 8, generator=g, dtype=torch.float64)
+    assert torch.equal(interlevel_loss(tq, w_main, ts, ws, bounds), interlevel_loss(tq, w_main, ts, ws))
+
+
+def test_grid_interlevel_loss_uses_the_forward_bounds():
+    model = tiny()
+    out = model(random_rays(12), training=True)
+    ex = out.extras
+    fresh = interlevel_loss(ex["t_edges"], ex["weights"], ex["proposal_edges"], ex["proposal_weights"])
+    assert torch.equal(model.extra_losses(out, {}, step=0)["interlevel"], model.interlevel_weight * fresh)
 
 
 def test_interlevel_loss_cases():
@@ -174,6 +208,23 @@ def test_plane_total_variation_matches_autograd_reference():
         (g_ref,) = torch.autograd.grad(ref * 3.0, full)
         assert torch.allclose(g_fast, g_ref, rtol=1e-10, atol=1e-14)
     assert torch.autograd.gradcheck(plane_total_variation, (torch.randn(2, 4, 5, dtype=torch.float64, requires_grad=True),))
+    # several planes of different shapes in one call: the sum of the per-plane values and gradients
+    other = torch.randn(3, 1, 5, 7, generator=g, dtype=torch.float64, requires_grad=True)
+    fast = plane_total_variation(full, full[:, :, ::4, ::4], other)
+    ref = (plane_total_variation_reference(full) + plane_total_variation_reference(full[:, :, ::4, ::4])
+           + plane_total_variation_reference(other))
+    assert torch.allclose(fast, ref, rtol=1e-12, atol=0)
+    grads_fast = torch.autograd.grad(fast, [full, other])
+    grads_ref = torch.autograd.grad(ref, [full, other])
+    for a, b in zip(grads_fast, grads_ref):
+        assert torch.allclose(a, b, rtol=1e-10, atol=1e-14)
+    assert torch.autograd.gradcheck(
+        plane_total_variation,
+        (torch.randn(2, 4, 5, dtype=torch.float64, requires_grad=True),
+         torch.randn(1, 3, 3, dtype=torch.float64, requires_grad=True)),
+    )
+    with pytest.raises(ValueError, match="at least one plane"):
+        plane_total_variation()
 
 
 def test_cell_indices_match_reference():
@@ -239,6 +290,25 @@ def test_occupancy_mean_threshold_keeps_young_field():
 
 
 # -- the backbone --------------------------------------------------------------------------------
+
+
+def test_level_sample_fractions_follow_the_coarse_to_fine_level():
+    model = tiny(level_sample_fractions=[0.5, 0.75])
+    rays = random_rays(20)
+    expected = {0: (8, 4), 5: (12, 6), 10: (16, 8)}  # before, between and after upsample_steps [5, 10]
+    for step, (coarse, main) in expected.items():
+        model.on_train_step(step)
+        assert model.sample_counts() == (coarse, main)
+        for training in (True, False):
+            out = model(rays, training=training)
+            assert out.extras["proposal_weights"].shape == (20, coarse)
+            assert out.extras["weights"].shape == (20, main)
+            assert out.stats["sampler_evals_per_ray"] <= coarse and out.stats["fine_evals_per_ray"] <= main
+    assert tiny(level_sample_fractions=[0.01]).sample_counts() == (1, 1)  # at least one interval
+    with pytest.raises(ConfigError, match="level_sample_fractions"):
+        tiny(level_sample_fractions=[0.5, 0.5, 0.5])  # more entries than levels before the last
+    with pytest.raises(ConfigError, match="level_sample_fractions"):
+        tiny(level_sample_fractions=[1.5])
 
 
 def test_shapes_dtypes_and_stats():
@@ -487,9 +557,11 @@ def test_conf_matches_constructor():
     defaults = {name: p.default for name, p in inspect.signature(GridBackbone).parameters.items()
                 if name != "scene_info"}
     assert set(cfg) == set(defaults)
+    def plain(value):  # tuples (nested too) as the lists YAML gives
+        return [plain(v) for v in value] if isinstance(value, (tuple, list)) else value
+
     for key, value in cfg.items():
-        expected = list(defaults[key]) if isinstance(defaults[key], tuple) else defaults[key]
-        assert value == expected, key
+        assert value == plain(defaults[key]), key
 
 
 def test_tiny_grid_overfits_a_few_rays_in_400_steps():
@@ -528,6 +600,30 @@ def test_fitcheck_fits_a_built_in_scene_and_scores_every_test_view():
     history = fitcheck.fit(model, scene, steps=4, batch=64, eval_every=4, log=lambda _: None, lr_decay=0.1)
     assert [h["step"] for h in history] == [0, 4] and all(math.isfinite(h["psnr"]) for h in history)
     assert fitcheck._value("field") == "field" and fitcheck._value("[33, 65]") == [33, 65]
+
+
+def test_fitcheck_round_robin_variants_train_as_they_would_alone():
+    """fit_variants steps several models in turn; each must get the batches and random draws of a plain
+    fit of it (own generator, own global RNG state), so only the timing differs."""
+    scene = fitcheck.make_scene(height=12, width=16, grid=2)
+
+    def model(**extra):
+        torch.manual_seed(0)
+        return GridBackbone(scene_info=scene_info(scene.num_views), **{**TINY, "occupancy_warmup_steps": 2,
+                                                                      **extra})
+
+    fast = {"steps": 6, "batch": 32, "eval_every": 3, "lr_scale": 20.0, "log": lambda _: None}
+    alone = fitcheck.fit(model(), scene, **fast)
+    together = fitcheck.fit_variants({"a": model(), "b": model(num_samples=4)}, scene, **fast)
+    assert [h["psnr"] for h in together["a"]] == [h["psnr"] for h in alone]
+    assert [h["psnr"] for h in together["b"]] != [h["psnr"] for h in alone]
+    # with parameter averages the evaluation reads them (a different, still finite PSNR)
+    averaged = fitcheck.fit(model(), scene, ema_decay=0.9, **fast)
+    assert averaged[-1]["psnr"] != alone[-1]["psnr"] and math.isfinite(averaged[-1]["psnr"])
+    assert fitcheck.parse_variant("x:num_samples=16,resolutions=[17;65]") == (
+        "x", {"num_samples": 16, "resolutions": [17, 65]})
+    with pytest.raises(SystemExit, match="KEY=VALUE"):
+        fitcheck.parse_variant("x:num_samples")
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")

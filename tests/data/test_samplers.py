@@ -89,6 +89,23 @@ def test_ray_sampler_batch_contents():
     _assert_rays_equal(batch["rays"][0:1], full[k : k + 1])
 
 
+def test_ray_table_gives_the_rays_built_per_batch(monkeypatch):
+    """RAY_TABLE_MAX_RAYS: the precomputed table and the per-batch construction give the same rays, for
+    every training image, a restricted pool, and a pool with a non-training image (built per batch)."""
+    import dofnerf.data.samplers as samplers
+
+    scene = _scene(n=9)
+    tabled = RaySampler(scene, 512, seed=0)
+    assert tabled.ray_table is not None and len(tabled.ray_table) == scene.train_ids.numel() * H * W
+    monkeypatch.setattr(samplers, "RAY_TABLE_MAX_RAYS", 0)
+    built = RaySampler(scene, 512, seed=0)
+    assert built.ray_table is None
+    for step, pool in ((3, None), (4, torch.tensor([2, 5])), (5, scene.test_ids[:1])):
+        a, b = tabled.sample(step, image_ids=pool), built.sample(step, image_ids=pool)
+        assert torch.equal(a["pixel"], b["pixel"]) and torch.equal(a["image_index"], b["image_index"])
+        _assert_rays_equal(a["rays"], b["rays"])
+
+
 def test_ray_sampler_uniform_over_training_pixels():
     scene = _scene()
     sampler = RaySampler(scene, 4096, seed=1)

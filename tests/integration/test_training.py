@@ -267,3 +267,43 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
     custom = groups("backbone=grid", "train.adam_betas=[0.8,0.95]", "train.adam_eps=1e-6")
     assert {v for k, v in custom.items() if k != "lens"} == {((0.8, 0.95), 1e-6)}
     assert custom["lens"] == grid["lens"]
+
+
+def test_grid_run_evaluates_and_saves_the_averages(tmp_path):
+    """A grid smoke run with train.ema_decay: the checkpoint keeps raw parameters and their averages, a
+    loaded run evaluates the averages, and they are what the run's final PSNR was measured on; the
+    upsampling steps restart the averages (GridBackbone.on_train_step returns True there)."""
+    from dofnerf.lit.evaluate import evaluate_views
+    from dofnerf.lit.load import load_run
+    from dofnerf.lit.run import train_run
+
+    cfg = compose(smoke_overrides(tmp_path, "backbone=grid", "method=nerf", "train.ema_decay=0.9"))
+    metrics = train_run(cfg)
+    run_dir = Path(str(cfg.hydra.run.dir))
+    ckpt = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
+    state = ckpt["state_dict"]
+    raw = state["backbone.decoder.color_net.0.weight"]
+    avg = state["parameter_ema.avg__decoder__color_net__0__weight"]
+    assert not torch.equal(raw, avg)
+    # 12 steps, last upsample at step 4 (grid_smoke): the averages restarted there, 8 updates since
+    assert int(state["parameter_ema.updates_since_reset"]) == 12 - 4
+    _, scene, module = load_run(run_dir)
+    assert torch.equal(module.backbone.decoder.color_net[0].weight, avg)
+    result = evaluate_views(module.backbone, scene, scene.test_ids.tolist(), chunk=4096)
+    assert result["psnr"] == pytest.approx(metrics["metrics"]["psnr"], abs=1e-6)
+    # the raw parameters give a different picture: the test above could fail
+    module.load_state_dict(state, strict=False)
+    raw_result = evaluate_views(module.backbone, scene, scene.test_ids.tolist(), chunk=4096)
+    assert raw_result["psnr"] != pytest.approx(result["psnr"], abs=1e-6)
+
+
+def test_resume_with_parameter_averages_is_exact(tmp_path):
+    """train.ema_decay: the averages are checkpoint state, so a resumed run continues them exactly."""
+    extra = ("backbone=grid", "method=nerf", "train.ema_decay=0.9")
+    _, full_dir = _train(tmp_path / "full", *extra)
+    _train(tmp_path / "part", *extra, "train.stop_at_step=3")  # before grid_smoke's upsample at step 4
+    _, part_dir = _train(tmp_path / "part", *extra)
+    a, b = _weights(full_dir), _weights(part_dir)
+    assert any(k.startswith("parameter_ema.") for k in a) and a.keys() == b.keys()
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0, msg=f"{key} differs after resume")

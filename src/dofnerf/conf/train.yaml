@@ -45,6 +45,7 @@ train:
   sparse_batch_rays: 512  # depth-supervised backbones (DS-NeRF): sparse-depth rays per step
   adam_betas: null      # Adam (beta1, beta2) of the backbone's groups; null = the backbone's adam_defaults() or (0.9, 0.999)
   adam_eps: null        # Adam eps of the backbone's groups; null = the backbone's adam_defaults() or 1e-8
+  ema_decay: null       # evaluate an exponential moving average of the backbone's parameters with this decay (lit/ema.py); null = off
   group_lr: {}          # per parameter-group learning rates, e.g. train.group_lr.decoder=1e-3 (default: train.lr or the backbone's default_lrs())
   stop_at_step: null    # stop (with a checkpoint) after this step; rerun the same command to resume
 

@@ -24,6 +24,7 @@ import torch
 from torch import Tensor
 
 from dofnerf.data.rays import PIXEL_CENTER, image_rays, make_rays, pose_rays, scene_rays, world_z_to_ndc_t  # noqa: F401
+from dofnerf.api import Rays
 from dofnerf.data.scene import SceneData
 from dofnerf.errors import ConfigError
 
@@ -32,6 +33,12 @@ SEED_STEP_MULTIPLIER = 1_000_003
 
 EPOCH_SEED_OFFSET = 0x5EED_0000_0000
 """Added to the epoch's generator seed so patch permutations never share a seed with a step's draw."""
+
+RAY_TABLE_MAX_RAYS = 2**21
+""":class:`RaySampler` precomputes every training pixel's ray when there are at most this many (about
+100 MB of float32 at 2**21): a step then gathers its batch from the table instead of building rays
+(about 40 small tensor ops per batch, 2-3% of a grid backbone CPU step). Larger scenes build each batch's
+rays as it is drawn."""
 
 SPARSE_MIN_DEPTH = 1e-6
 """Points with camera depth below this (working units) are behind or on the camera and are dropped
@@ -72,6 +79,21 @@ class RaySampler:
         if self.train_ids.numel() == 0:
             raise ConfigError("RaySampler: the scene has no training views")
         self.pixels_per_image = scene.height * scene.width
+        # the ray table (RAY_TABLE_MAX_RAYS): rows slot * H * W + y * W + x, slot = position in train_ids
+        self.ray_table: Optional[Rays] = None
+        if self.train_ids.numel() * self.pixels_per_image <= RAY_TABLE_MAX_RAYS:
+            self.ray_table = Rays.cat([image_rays(scene, int(i)) for i in self.train_ids])
+            self.slot_of_image = torch.full((int(scene.images.shape[0]),), -1, dtype=torch.int64)
+            self.slot_of_image[self.train_ids] = torch.arange(self.train_ids.numel())
+
+    def _rays(self, image_ids: Tensor, pixels: Tensor) -> Rays:
+        """Rays of images ``image_ids`` (N,) at pixels (N, 2) (x, y): gathered from the table when it
+        holds them all (the same rays as :func:`scene_rays`, tested), else built."""
+        if self.ray_table is not None:
+            slots = self.slot_of_image[image_ids]
+            if bool((slots >= 0).all()):
+                return self.ray_table[(slots * self.scene.height + pixels[:, 1]) * self.scene.width + pixels[:, 0]]
+        return scene_rays(self.scene, image_ids, pixels)
 
     def sample(self, step: int, image_ids: Optional[Tensor] = None) -> dict:
         """The batch of ``step``; ``image_ids`` (K,) restricts the draw to those training images (the
@@ -87,7 +109,7 @@ class RaySampler:
         pixels = torch.stack([within % self.scene.width, within // self.scene.width], dim=-1)
         rgb = self.scene.images[image_ids, pixels[:, 1], pixels[:, 0]]
         return {
-            "rays": scene_rays(self.scene, image_ids, pixels),
+            "rays": self._rays(image_ids, pixels),
             "rgb": rgb,
             "image_index": image_ids,
             "pixel": pixels,

@@ -80,7 +80,8 @@ class CurveCallback(L.Callback):
         ids = scene.test_ids[: self.num_views].tolist()
         if not ids:
             return
-        result = evaluate_views(pl_module.backbone, scene, ids, chunk=self.chunk, device=pl_module.device)
+        with pl_module.averaged_weights():  # the parameter averages where the run keeps them
+            result = evaluate_views(pl_module.backbone, scene, ids, chunk=self.chunk, device=pl_module.device)
         point = {"step": step, "wall_seconds": round(self.train_seconds, 4), "psnr": result["psnr"]}
         if self.points and self.points[-1]["step"] == step:
             self.points[-1] = point

@@ -51,5 +51,6 @@ def load_run(run_dir: str | Path, checkpoint: Optional[str | Path] = None, devic
     if unexpected or [m for m in missing if not m.endswith("lens_initialised")]:
         raise DofnerfError(f"{path}: checkpoint does not match the run's config (missing {missing[:3]}, unexpected {unexpected[:3]})")
     module.on_load_checkpoint(ckpt)
+    module.apply_averaged_weights()  # train.ema_decay: evaluate and render the averaged parameters
     module.to(device).eval()
     return cfg, scene, module

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Any, Iterable, Optional
+from contextlib import contextmanager
+from typing import Any, Iterable, Iterator, Optional
 
 import lightning as L
 import torch
@@ -30,6 +31,7 @@ from dofnerf.dof.init import (
 from dofnerf.dof.lens import LensParams
 from dofnerf.dof.schedule import JOINT, PRETRAIN, field_base_lr, joint_step, lr_at, phase_at
 from dofnerf.errors import DofnerfError
+from dofnerf.lit.ema import ParameterEMA
 
 #: Step seeds: torch's RNG is re-seeded at every step from (seed, step) so that stochastic sampling
 #: (stratified jitter, noise) is identical after a resume.
@@ -37,6 +39,16 @@ _STEP_SEED_STRIDE = 1_000_003
 #: Smallest batch MSE turned into a progress-bar PSNR: guards log10(0) for a perfectly fitted batch
 #: (the PSNR shown is then capped at 100 dB).
 TRAIN_PSNR_MIN_MSE = 1e-10
+
+
+def seed_step_rng(seed: int, device: torch.device) -> None:
+    """Seed the global generators that a training step draws from (sample jitter, occupancy jitter):
+    the CPU generator, and the current CUDA device's when training there, so a resumed run draws the
+    same numbers. ``torch.manual_seed`` does the same but also queues a lazy seeding of every CUDA
+    device with a captured stack trace, about 0.1 ms per call on a CPU run of a CUDA build."""
+    torch.default_generator.manual_seed(seed)
+    if device.type == "cuda":
+        torch.cuda.manual_seed(seed)
 
 
 def batch_psnr(mse: float) -> float:
@@ -146,6 +158,11 @@ class DofNerfModule(L.LightningModule):
             )
         # persisted so that a resumed run does not redo the data-driven lens initialisation
         self.register_buffer("lens_initialised", torch.tensor(False))
+        # train.ema_decay: averages of the backbone's parameters that every evaluation reads (lit/ema.py)
+        ema_decay = cfg["train"].get("ema_decay")
+        self.parameter_ema: Optional[ParameterEMA] = (
+            ParameterEMA(self._averaged_parameters(), float(ema_decay)) if ema_decay is not None else None
+        )
         self.automatic_optimization = False
         self.timings: dict[str, list[float]] = {}
         self.scatter_skipped = 0
@@ -211,14 +228,16 @@ class DofNerfModule(L.LightningModule):
 
     def training_step(self, batch: Any, batch_idx: int) -> Tensor:
         step = int(self.global_step)
-        torch.manual_seed(int(self.cfg["seed"]) * _STEP_SEED_STRIDE + step)
+        seed_step_rng(int(self.cfg["seed"]) * _STEP_SEED_STRIDE + step, self.device)
         optimizer = self.optimizers()
         raw_optimizer = optimizer.optimizer if hasattr(optimizer, "optimizer") else optimizer
         phase = self.phase(step)
         if phase == JOINT and not bool(self.lens_initialised):
             self.initialise_lens()
         lrs = self._set_learning_rates(raw_optimizer, step)
-        self.backbone.on_train_step(step)
+        if self.backbone.on_train_step(step) and self.parameter_ema is not None:
+            # the backbone rewrote its parameters (an upsampling): the averages restart from them
+            self.parameter_ema.reset([p for _, p in self._averaged_parameters()])
         device = self.device
 
         _sync(device)
@@ -235,6 +254,8 @@ class DofNerfModule(L.LightningModule):
         if clip:
             torch.nn.utils.clip_grad_norm_(self.parameters(), float(clip))
         optimizer.step()
+        if self.parameter_ema is not None:
+            self.parameter_ema.update([p for _, p in self._averaged_parameters()])
         _sync(device)
         t4 = time.perf_counter()
         self._record(f"{label}_forward_ms", (t2 - t0) * 1e3)
@@ -256,6 +277,27 @@ class DofNerfModule(L.LightningModule):
             if self.lens is not None:
                 self.log("lens/K_mean", self.lens.K().mean(), on_step=True)
         return loss.detach()
+
+    # ------------------------------------------------------------------------------------------------
+    # parameter averages (train.ema_decay)
+    def _averaged_parameters(self) -> list[tuple[str, torch.nn.Parameter]]:
+        """The backbone's trained parameters, in a fixed order (the lens is not averaged)."""
+        return [(name, p) for name, p in self.backbone.named_parameters() if p.requires_grad]
+
+    @contextmanager
+    def averaged_weights(self) -> Iterator[None]:
+        """Within the block the backbone holds the parameter averages, if the run keeps them."""
+        if self.parameter_ema is None:
+            yield
+            return
+        with self.parameter_ema.applied([p for _, p in self._averaged_parameters()]):
+            yield
+
+    def apply_averaged_weights(self) -> None:
+        """Overwrite the backbone's parameters with their averages (after training, and when a saved
+        run is loaded for evaluation or rendering); no-op without ``train.ema_decay``."""
+        if self.parameter_ema is not None:
+            self.parameter_ema.copy_to([p for _, p in self._averaged_parameters()])
 
     def _logs_this_step(self) -> bool:
         """Whether the loggers write this step (trainer.log_every_n_steps): ``self.log`` costs about

@@ -261,6 +261,7 @@ def train_run(cfg: DictConfig) -> dict:
             print(f"stopped at step {module.global_step} (train.stop_at_step); rerun to resume")
             return {"status": "stopped", "steps": int(module.global_step)}
         raise DofnerfError(f"training stopped at step {module.global_step} of {train.steps}")
+    module.apply_averaged_weights()  # train.ema_decay: the final model is the average
     return finish_run(cfg, module, scene, run_dir, curve=curve.points, wall_seconds=time.perf_counter() - started,
                       train_seconds=curve.train_seconds)
 

@@ -67,6 +67,55 @@ def plane_grid(coords: Tensor) -> Tensor:
     return coords[:, list(PLANE_COLUMNS)].view(-1, 3, 2).transpose(0, 1).unsqueeze(1)
 
 
+#: ``grid_sample`` / ``grid_sampler_2d_backward`` enum values of the lookup: bilinear, border padding.
+_BILINEAR, _BORDER = 0, 1
+
+
+def _grid_sample_planes(planes: Tensor, grid: Tensor) -> Tensor:
+    """(3, C, R, R) planes at a (3, 1, P, 2) grid -> (3, C, 1, P) (bilinear, border, corners aligned)."""
+    return F.grid_sample(planes, grid, mode="bilinear", padding_mode="border", align_corners=True)
+
+
+class _TriPlaneLookup(torch.autograd.Function):
+    """The Hadamard product of the three plane lookups with a hand-written backward.
+
+    Autograd's version of ``xy * xz * yz`` over ``grid_sample(...)[:, :, 0].unbind(0)`` records eight
+    nodes whose backward allocates and fills four (3, C, P)-sized buffers (two products' gradients, the
+    stack of the unbind, the select's zero-filled gradient) before ``grid_sample``'s backward runs. Here
+    the three factor gradients are written straight into the one buffer that
+    ``grid_sampler_2d_backward`` reads, which asks only for the planes' gradient (the sampling grid
+    holds sample positions, never trained). 2.1 -> 1.4 ms per CPU step's lookups with their backward
+    (docs/backbones.md). Gradients are tested against autograd through
+    :func:`triplane_features_reference` and by ``gradcheck``.
+    """
+
+    @staticmethod
+    def forward(ctx, planes: Tensor, grid: Tensor) -> Tensor:
+        sampled = _grid_sample_planes(planes, grid)  # (3, C, 1, P)
+        xy, xz, yz = sampled[:, :, 0, :].unbind(0)  # (C, P) views
+        xy_xz = xy * xz
+        ctx.save_for_backward(planes, grid, sampled, xy_xz)
+        return (xy_xz * yz).t()  # (P, C)
+
+    @staticmethod
+    def backward(ctx, grad_features: Tensor):
+        planes, grid, sampled, xy_xz = ctx.saved_tensors
+        if not ctx.needs_input_grad[0]:
+            return None, None
+        grad = grad_features.t()  # (C, P)
+        xy, xz, yz = sampled[:, :, 0, :].unbind(0)
+        grad_sampled = torch.empty_like(sampled)
+        g_xy, g_xz, g_yz = grad_sampled[:, :, 0, :].unbind(0)
+        grad_yz = grad * yz
+        torch.mul(grad_yz, xz, out=g_xy)
+        torch.mul(grad_yz, xy, out=g_xz)
+        torch.mul(grad, xy_xz, out=g_yz)
+        grad_planes, _ = torch.ops.aten.grid_sampler_2d_backward(
+            grad_sampled, planes, grid, _BILINEAR, _BORDER, True, [True, False]
+        )
+        return grad_planes, None
+
+
 def triplane_features_on_grid(planes: Tensor, grid: Tensor) -> Tensor:
     """Hadamard product of the three bilinear plane lookups at a precomputed :func:`plane_grid`.
 
@@ -74,16 +123,16 @@ def triplane_features_on_grid(planes: Tensor, grid: Tensor) -> Tensor:
         planes: (3, C, R, R) feature planes xy, xz, yz (height axis = second coordinate of the pair).
         grid: (3, 1, P, 2) from :func:`plane_grid` (shared by every scale of a field).
     Returns:
-        (P, C) features.
+        (P, C) features (a transposed view). Differentiable in ``planes`` only (:class:`_TriPlaneLookup`).
     """
     if planes.dim() != 4 or planes.shape[0] != 3:
         raise ValueError(f"planes must be (3, C, R, R), got {tuple(planes.shape)}")
-    sampled = F.grid_sample(planes, grid.to(planes.dtype), mode="bilinear", padding_mode="border",
-                            align_corners=True)
-    # (3, C, P) -> three (C, P); unbind's backward stacks the three gradients in one pass, where three
-    # selects would each allocate and fill a (3, C, P) gradient and autograd would sum them
-    xy, xz, yz = sampled[:, :, 0, :].unbind(0)
-    return (xy * xz * yz).transpose(0, 1)
+    grid = grid.detach().to(planes.dtype)
+    if not torch.is_grad_enabled() or not planes.requires_grad:
+        sampled = _grid_sample_planes(planes, grid)
+        xy, xz, yz = sampled[:, :, 0, :].unbind(0)
+        return (xy * xz * yz).t()
+    return _TriPlaneLookup.apply(planes, grid)
 
 
 def triplane_features(planes: Tensor, coords: Tensor) -> Tensor:
@@ -157,42 +206,68 @@ def plane_total_variation_reference(planes: Tensor) -> Tensor:
     return dv.square().mean() + du.square().mean()
 
 
-class _PlaneTotalVariation(torch.autograd.Function):
-    """:func:`plane_total_variation_reference` with its gradient in closed form: for ``d = p[i+1] - p[i]``
-    along an axis with ``n`` differences, ``d mean(d^2) / d p[i] = 2 (d[i-1] - d[i]) / n``. One pass for
-    the value and one for the gradient instead of autograd's slice, square and mean nodes (the TV runs
-    on every plane at every step, a tenth of a CPU step with autograd)."""
-
-    @staticmethod
-    def forward(ctx, planes: Tensor) -> Tensor:
-        dv = planes[..., 1:, :] - planes[..., :-1, :]
-        du = planes[..., :, 1:] - planes[..., :, :-1]
-        ctx.save_for_backward(dv, du)
-        ctx.planes_shape = planes.shape
-        return dv.square().mean() + du.square().mean()
-
-    @staticmethod
-    def backward(ctx, grad_value: Tensor) -> Tensor:
-        dv, du = ctx.saved_tensors
-        dv = dv * (2.0 * grad_value / dv.numel())
-        du = du * (2.0 * grad_value / du.numel())
-        grad = dv.new_zeros(ctx.planes_shape)
-        grad[..., 1:, :] += dv
-        grad[..., :-1, :] -= dv
-        grad[..., :, 1:] += du
-        grad[..., :, :-1] -= du
-        return grad
-
-
-def plane_total_variation(planes: Tensor) -> Tensor:
-    """Mean squared difference of neighbouring nodes along both plane axes (closed-form gradient).
+def _tv_axis_gradient(diffs: Tensor, dim: int) -> Tensor:
+    """Gradient of ``sum(d^2)`` for ``d = diff(p, dim)`` with respect to p, over 2: ``d[i-1] - d[i]``
+    (``d[-1] = d[n] = 0``), i.e. minus the difference of d padded with a zero at both ends.
 
     Args:
-        planes: (..., R_v, R_u) with R_v, R_u >= 2 (a strided view is fine).
+        diffs: (..., R_v - 1, R_u) for dim -2, (..., R_v, R_u - 1) for dim -1.
     Returns:
-        () scalar, equal to :func:`plane_total_variation_reference` (tested, values and gradients).
+        (..., R_v, R_u).
     """
-    return _PlaneTotalVariation.apply(planes)
+    pad = (0, 0, 1, 1) if dim == -2 else (1, 1)
+    return -torch.diff(F.pad(diffs, pad), dim=dim)
+
+
+class _PlaneTotalVariation(torch.autograd.Function):
+    """Sum over several planes of :func:`plane_total_variation_reference`, with the gradient in closed
+    form: for ``d = p[i+1] - p[i]`` along an axis with ``n`` differences,
+    ``d mean(d^2) / d p[i] = 2 (d[i-1] - d[i]) / n`` (:func:`_tv_axis_gradient`). Per plane two
+    ``diff`` calls and two dot products forward, two pads and two ``diff`` calls backward, against
+    autograd's slice, subtraction, square and mean nodes and their backward's zero-filled slices (the TV
+    runs on every plane at every step)."""
+
+    @staticmethod
+    def forward(ctx, *planes: Tensor) -> Tensor:
+        total = planes[0].new_zeros(())
+        saved = []
+        for p in planes:
+            dv = torch.diff(p, dim=-2)
+            du = torch.diff(p, dim=-1)
+            saved += [dv, du]
+            total = total + torch.dot(dv.reshape(-1), dv.reshape(-1)) / dv.numel()
+            total = total + torch.dot(du.reshape(-1), du.reshape(-1)) / du.numel()
+        ctx.save_for_backward(*saved)
+        return total
+
+    @staticmethod
+    def backward(ctx, grad_value: Tensor):
+        saved = ctx.saved_tensors
+        grads = []
+        for k, needs in enumerate(ctx.needs_input_grad):
+            dv, du = saved[2 * k], saved[2 * k + 1]
+            if not needs:
+                grads.append(None)
+                continue
+            grad_v = _tv_axis_gradient(dv, -2).mul_(2.0 * grad_value / dv.numel())
+            grads.append(grad_v.add_(_tv_axis_gradient(du, -1).mul_(2.0 * grad_value / du.numel())))
+        return tuple(grads)
+
+
+def plane_total_variation(*planes: Tensor) -> Tensor:
+    """Mean squared difference of neighbouring nodes along both plane axes, summed over ``planes``
+    (closed-form gradient).
+
+    Args:
+        planes: one or more (..., R_v, R_u) tensors with R_v, R_u >= 2 (strided views are fine; the
+            shapes may differ).
+    Returns:
+        () scalar, equal to the sum of :func:`plane_total_variation_reference` over ``planes`` (tested,
+        values and gradients).
+    """
+    if not planes:
+        raise ValueError("plane_total_variation needs at least one plane")
+    return _PlaneTotalVariation.apply(*planes)
 
 
 class TriPlaneField(nn.Module):
@@ -285,4 +360,4 @@ class TriPlaneField(nn.Module):
 
     def total_variation(self) -> Tensor:
         """Plane TV summed over scales, on the planes read at the current level."""
-        return sum(plane_total_variation(p) for p in self.effective_planes())
+        return plane_total_variation(*self.effective_planes())

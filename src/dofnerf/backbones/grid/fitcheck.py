@@ -10,6 +10,11 @@ background wall, seen by a small grid of forward-facing pinhole cameras (NDC ray
 random rays of the training views with Adam (one group per ``param_groups()`` entry, lr from
 ``default_lrs()``) and prints held-out-view PSNR against training wall time (evaluation excluded).
 ``--bench`` prints forward+backward milliseconds for 1024 rays and a 48x48 patch (2304 rays).
+``--variant NAME:KEY=VALUE,...`` (repeatable) trains several variants *round-robin*, one step of each in
+turn, each with its own optimiser and random streams (the same batches as a plain fit of it), so that
+their times are measured under the same machine load; on a shared or throttled machine that is the only
+way to compare milliseconds, since the same run can take 30% longer a few minutes later.
+``--ema-decay D`` evaluates parameter averages (``train.ema_decay``, ``dofnerf.lit.ema``).
 ``--scene NAME`` fits a built-in scene instead (its training images, blurred as generated; PSNR is the
 mean over its all-in-focus test views): the quick loop behind the grid ablations in docs/backbones.md.
 """
@@ -28,6 +33,7 @@ from torch import Tensor
 from dofnerf.api import Rays, SceneInfo
 from dofnerf.backbones.grid.model import GridBackbone
 from dofnerf.data.rays import grid_pixels, make_rays
+from dofnerf.lit.ema import ParameterEMA
 
 #: (z_world, x0, x1, y0, y1, texture frequency, colour phase) of each rectangle, nearest first; the
 #: last one is the background wall and covers every camera's view.
@@ -144,51 +150,100 @@ def held_out_psnr(model: GridBackbone, scene: SyntheticScene) -> tuple[float, di
     return sum(values) / len(values), out.stats
 
 
-def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval_every: int,
-        seed: int = 0, log=print, lr_scale: float = 1.0, lr_decay: float = 1.0) -> list[dict]:
-    """Train on random rays of the training views; returns the (step, seconds, psnr, stats) log.
+class _FitRun:
+    """One model's training state in :func:`fit_variants`: optimiser, batch generator, global RNG state,
+    parameter averages and its log."""
 
-    ``lr_decay``: every rate falls exponentially to this fraction of itself by the last step.
-    """
-    gen = torch.Generator().manual_seed(seed)
-    held_out = scene.held_out()
-    train_idx = torch.cat([torch.arange(scene.rgb.shape[0])[scene.view_slice(v)]
-                           for v in range(scene.num_views) if v not in held_out])
-    opt = make_optimizer(model, lr_scale)
-    base_lrs = [g["lr"] for g in opt.param_groups]
-    history, train_s, cpu_s, train_mse = [], 0.0, 0.0, []
-    for step in range(steps + 1):
-        if step % eval_every == 0 or step == steps:
-            held_psnr, stats = held_out_psnr(model, scene)
-            mse = sum(train_mse) / max(len(train_mse), 1)
-            train_psnr = -10.0 * math.log10(max(mse, 1e-12)) if train_mse else float("nan")
-            train_mse.clear()
-            rec = {"step": step, "train_s": round(train_s, 2), "cpu_s": round(cpu_s, 2),
-                   "psnr": round(held_psnr, 2), "train_psnr": round(train_psnr, 2),
-                   "field_evals_per_ray": round(stats["field_evals_per_ray"], 1),
-                   "fine_evals_per_ray": round(stats["fine_evals_per_ray"], 1),
-                   "color_evals_per_ray": round(stats["color_evals_per_ray"], 1),
-                   "occupied": round(stats["occupied_fraction"], 3)}
-            history.append(rec)
-            log(json.dumps(rec))
-        if step == steps:
-            break
+    def __init__(self, model: GridBackbone, seed: int, lr_scale: float, ema_decay: float | None) -> None:
+        self.model = model
+        self.opt = make_optimizer(model, lr_scale)
+        self.base_lrs = [g["lr"] for g in self.opt.param_groups]
+        self.gen = torch.Generator().manual_seed(seed)
+        # the global generator (sample jitter, occupancy jitter) is saved and restored around every
+        # step, so that round-robin variants do not draw from each other's stream
+        self.rng_state = torch.Generator().manual_seed(seed).get_state()
+        self.params = [p for p in model.parameters() if p.requires_grad]
+        self.ema = (ParameterEMA([(str(i), p) for i, p in enumerate(self.params)], ema_decay)
+                    if ema_decay is not None else None)
+        self.history: list[dict] = []
+        self.train_s = self.cpu_s = 0.0
+        self.train_mse: list[float] = []
+
+    def step(self, step: int, steps: int, scene: SyntheticScene, train_idx: Tensor, batch: int,
+             lr_decay: float) -> None:
+        torch.set_rng_state(self.rng_state)
+        model, opt = self.model, self.opt
         t0, c0 = time.perf_counter(), time.process_time()
-        for group, base in zip(opt.param_groups, base_lrs):
+        for group, base in zip(opt.param_groups, self.base_lrs):
             group["lr"] = base * lr_decay ** (step / max(steps, 1))
-        model.on_train_step(step)
-        sel = train_idx[torch.randint(len(train_idx), (batch,), generator=gen)]
+        if model.on_train_step(step) and self.ema is not None:
+            self.ema.reset(self.params)
+        sel = train_idx[torch.randint(len(train_idx), (batch,), generator=self.gen)]
         out = model(scene.rays[sel], training=True)
         loss = (out.rgb - scene.rgb[sel]).square().mean()
-        train_mse.append(float(loss.detach()))
+        self.train_mse.append(float(loss.detach()))
         for v in model.extra_losses(out, {}, step=step).values():
             loss = loss + v
         opt.zero_grad(set_to_none=True)
         loss.backward()
         opt.step()
-        train_s += time.perf_counter() - t0
-        cpu_s += time.process_time() - c0
-    return history
+        if self.ema is not None:
+            self.ema.update(self.params)
+        self.train_s += time.perf_counter() - t0
+        self.cpu_s += time.process_time() - c0
+        self.rng_state = torch.get_rng_state()
+
+    def evaluate(self, step: int, scene: SyntheticScene) -> dict:
+        if self.ema is not None:
+            with self.ema.applied(self.params):
+                held_psnr, stats = held_out_psnr(self.model, scene)
+        else:
+            held_psnr, stats = held_out_psnr(self.model, scene)
+        mse = sum(self.train_mse) / max(len(self.train_mse), 1)
+        train_psnr = -10.0 * math.log10(max(mse, 1e-12)) if self.train_mse else float("nan")
+        self.train_mse.clear()
+        rec = {"step": step, "train_s": round(self.train_s, 2), "cpu_s": round(self.cpu_s, 2),
+               "psnr": round(held_psnr, 2), "train_psnr": round(train_psnr, 2),
+               "field_evals_per_ray": round(stats["field_evals_per_ray"], 1),
+               "fine_evals_per_ray": round(stats["fine_evals_per_ray"], 1),
+               "color_evals_per_ray": round(stats["color_evals_per_ray"], 1),
+               "occupied": round(stats["occupied_fraction"], 3)}
+        self.history.append(rec)
+        return rec
+
+
+def fit_variants(models: dict[str, GridBackbone], scene: SyntheticScene, steps: int, batch: int,
+                 eval_every: int, seed: int = 0, log=print, lr_scale: float = 1.0, lr_decay: float = 1.0,
+                 ema_decay: float | None = None) -> dict[str, list[dict]]:
+    """Train every model on random rays of the training views, one step of each in turn; returns each
+    one's (step, seconds, psnr, stats) log. Every model gets the batches and random draws that
+    :func:`fit` would give it alone (tested); evaluation time is excluded from the seconds.
+
+    ``lr_decay``: every rate falls exponentially to this fraction of itself by the last step.
+    ``ema_decay``: evaluate parameter averages with this decay (``train.ema_decay``).
+    """
+    held_out = scene.held_out()
+    train_idx = torch.cat([torch.arange(scene.rgb.shape[0])[scene.view_slice(v)]
+                           for v in range(scene.num_views) if v not in held_out])
+    runs = {name: _FitRun(model, seed, lr_scale, ema_decay) for name, model in models.items()}
+    for step in range(steps + 1):
+        if step % eval_every == 0 or step == steps:
+            for name, run in runs.items():
+                rec = run.evaluate(step, scene)
+                log(json.dumps({"variant": name, **rec}) if len(runs) > 1 else json.dumps(rec))
+        if step == steps:
+            break
+        for run in runs.values():
+            run.step(step, steps, scene, train_idx, batch, lr_decay)
+    return {name: run.history for name, run in runs.items()}
+
+
+def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval_every: int,
+        seed: int = 0, log=print, lr_scale: float = 1.0, lr_decay: float = 1.0,
+        ema_decay: float | None = None) -> list[dict]:
+    """Train one model (:func:`fit_variants` with one variant)."""
+    return fit_variants({"model": model}, scene, steps, batch, eval_every, seed=seed, log=log,
+                        lr_scale=lr_scale, lr_decay=lr_decay, ema_decay=ema_decay)["model"]
 
 
 def bench(model: GridBackbone, scene: SyntheticScene, repeats: int = 10) -> dict:
@@ -237,17 +292,43 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--bench", action="store_true", help="time forward+backward instead of fitting")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="constructor overrides, values as JSON (e.g. num_samples=24)")
+    ap.add_argument("--variant", action="append", default=[], metavar="NAME:KEY=VALUE,...",
+                    help="train this variant too (round-robin with the others); NAME: alone is the defaults")
+    ap.add_argument("--ema-decay", type=float, default=None, help="evaluate parameter averages (train.ema_decay)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
-    torch.manual_seed(args.seed)
     kwargs = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
     scene = builtin_scene(args.scene, args.train_mix) if args.scene else make_scene()
-    model = GridBackbone(scene_info=ndc_scene_info(scene.num_views), **kwargs)
+    variants = dict(parse_variant(v) for v in args.variant) if args.variant else {"model": {}}
+    models = {}
+    for name, extra in variants.items():
+        torch.manual_seed(args.seed)  # every variant starts from the initialisation its seed gives
+        models[name] = GridBackbone(scene_info=ndc_scene_info(scene.num_views), **{**kwargs, **extra})
     if args.bench:
-        print(json.dumps(bench(model, scene)))
+        for name, model in models.items():
+            print(json.dumps({"variant": name, **bench(model, scene)}))
         return
-    fit(model, scene, args.steps, args.batch, args.eval_every, seed=args.seed, lr_scale=args.lr_scale,
-        lr_decay=args.lr_decay)
+    histories = fit_variants(models, scene, args.steps, args.batch, args.eval_every, seed=args.seed,
+                             lr_scale=args.lr_scale, lr_decay=args.lr_decay, ema_decay=args.ema_decay)
+    if len(histories) > 1:
+        print("\nvariant: step:train_s/psnr")
+        for name, history in histories.items():
+            print(f"{name}: " + " ".join(f"{r['step']}:{r['train_s']}/{r['psnr']}" for r in history))
+
+
+def parse_variant(text: str) -> tuple[str, dict]:
+    """``NAME:KEY=VALUE,KEY=VALUE`` -> (NAME, constructor overrides); values as in ``--set``. A value
+    holding commas (a list) is written with ``;`` between its items: ``resolutions=[17;65]``."""
+    name, _, rest = text.partition(":")
+    if not name:
+        raise SystemExit(f"error: --variant {text!r}: expected NAME:KEY=VALUE,...")
+    pairs = {}
+    for item in filter(None, rest.split(",")):
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"error: --variant {text!r}: {item!r} is not KEY=VALUE")
+        pairs[key] = _value(value.replace(";", ","))
+    return name, pairs
 
 
 def _value(text: str):

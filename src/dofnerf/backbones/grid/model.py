@@ -34,9 +34,9 @@ import torch
 from torch import Tensor, nn
 
 from dofnerf.api import Backbone, Rays, RenderOutput, SceneInfo
-from dofnerf.backbones.grid.field import TriPlaneField
+from dofnerf.backbones.grid.field import TriPlaneField, plane_total_variation
 from dofnerf.backbones.grid.occupancy import OccupancyGrid
-from dofnerf.backbones.grid.proposal import ProposalNetwork, interlevel_loss, outer_measure
+from dofnerf.backbones.grid.proposal import ProposalNetwork, interlevel_loss, outer_measure, outer_measure_bounds
 from dofnerf.errors import ConfigError
 from dofnerf.ops.encoding import encoding_dim, positional_encoding
 from dofnerf.ops.sampling import sample_pdf, stratified_t
@@ -138,7 +138,15 @@ class GridBackbone(Backbone):
         dir_freqs: view-direction frequencies.
         density_activation: ``relu`` | ``softplus`` | ``trunc_exp``.
         sampler: ``field`` (sampler pass on the density field) | ``proposal`` (a proposal grid).
-        num_coarse_samples: sampler-pass intervals per ray; num_samples: main intervals per ray.
+        num_coarse_samples: sampler-pass intervals per ray; num_samples: main intervals per ray (at the
+            final coarse-to-fine level).
+        level_sample_fractions: the fraction of both interval counts used at each level before the
+            final one, in order from the first: entry k applies until the k-th of ``upsample_steps``
+            (counts ``max(1, round(fraction * count))``). A plane of ``(base - 1) * 2**l + 1`` nodes
+            holds no detail that more samples would resolve, so the coarse levels take fewer (default
+            [0.5, 0.75]: 16 / 12 and 24 / 18 intervals instead of 32 / 24; about 2 s less in the first
+            200 steps of a CPU run, docs/backbones.md). Empty: the final counts at every level. The
+            counts follow the level in training and rendering alike.
         pdf_padding: fraction of each ray's sampling mass spread uniformly (exploration), in [0, 1).
         proposal_resolution, proposal_features, proposal_hidden: the proposal grid (``sampler: proposal``).
         occupancy: whether to use the occupancy grid; occupancy_resolution: its cells per axis;
@@ -160,6 +168,7 @@ class GridBackbone(Backbone):
         scene_info: SceneInfo,
         resolutions: Sequence[int] = (17, 65),
         base_resolution: int = 17,
+        appearance_resolutions: Sequence[int] | None = None,
         upsample_steps: Sequence[int] = (100, 200),
         density_features: int = 8,
         appearance_features: int = 16,
@@ -170,9 +179,10 @@ class GridBackbone(Backbone):
         sampler: str = "proposal",
         num_coarse_samples: int = 32,
         num_samples: int = 24,
+        level_sample_fractions: Sequence[float] = (0.5, 0.75),
         pdf_padding: float = 0.8,
         proposal_resolution: int = 65,
-        proposal_features: int = 8,
+        proposal_features: int = 4,
         proposal_hidden: int = 16,
         occupancy: bool = True,
         occupancy_resolution: int = 64,
@@ -190,13 +200,19 @@ class GridBackbone(Backbone):
     ) -> None:
         super().__init__()
         resolutions = [int(r) for r in resolutions]
+        appearance_resolutions = (
+            resolutions if appearance_resolutions is None else [int(r) for r in appearance_resolutions]
+        )
         upsample_steps = [int(s) for s in upsample_steps]
+        level_sample_fractions = [float(f) for f in level_sample_fractions]
         _check_config(
             resolutions=resolutions, base_resolution=base_resolution, upsample_steps=upsample_steps,
+            appearance_resolutions=appearance_resolutions,
             density_features=density_features, appearance_features=appearance_features,
             density_hidden=density_hidden, hidden=hidden, dir_freqs=dir_freqs,
             density_activation=density_activation, sampler=sampler, num_coarse_samples=num_coarse_samples,
-            num_samples=num_samples, pdf_padding=pdf_padding, proposal_resolution=proposal_resolution,
+            num_samples=num_samples, level_sample_fractions=level_sample_fractions, pdf_padding=pdf_padding,
+            proposal_resolution=proposal_resolution,
             proposal_features=proposal_features, proposal_hidden=proposal_hidden,
             occupancy_resolution=occupancy_resolution, occupancy_update_every=occupancy_update_every,
             occupancy_update_parts=occupancy_update_parts, occupancy_warmup_steps=occupancy_warmup_steps,
@@ -208,8 +224,8 @@ class GridBackbone(Backbone):
         self.scene_info = scene_info
         bbox = torch.tensor(scene_info.scene_bbox, dtype=torch.float32)
         self.density_field = TriPlaneField(resolutions, base_resolution, int(density_features), bbox)
-        self.appearance_field = TriPlaneField(resolutions, base_resolution, int(appearance_features), bbox)
-        max_level = self.density_field.max_level
+        self.appearance_field = TriPlaneField(appearance_resolutions, base_resolution, int(appearance_features), bbox)
+        max_level = max(field.max_level for field in self.fields)
         if len(upsample_steps) > max_level:
             raise ConfigError(
                 f"backbone.upsample_steps={upsample_steps!r}: at most {max_level} steps for "
@@ -243,6 +259,15 @@ class GridBackbone(Backbone):
         self.density_activation = density_activation
         self.num_coarse_samples = int(num_coarse_samples)
         self.num_samples = int(num_samples)
+        if len(level_sample_fractions) > len(self.upsample_steps):
+            raise ConfigError(
+                f"backbone.level_sample_fractions={level_sample_fractions!r}: at most one fraction per level "
+                f"before the last ({len(self.upsample_steps)} with upsample_steps={self.upsample_steps!r})"
+            )
+        self.level_samples = [
+            (max(1, round(f * self.num_coarse_samples)), max(1, round(f * self.num_samples)))
+            for f in level_sample_fractions
+        ]
         self.pdf_padding = float(pdf_padding)
         self.min_proposal_weight = float(min_proposal_weight)
         self.min_color_weight = float(min_color_weight)
@@ -259,7 +284,7 @@ class GridBackbone(Backbone):
     @property
     def level(self) -> int:
         """The current coarse-to-fine level."""
-        return int(self.density_field.level)
+        return max(int(field.level) for field in self.fields)
 
     # -- contract -----------------------------------------------------------------------------
 
@@ -282,18 +307,22 @@ class GridBackbone(Backbone):
             groups["proposal"] = list(self.proposal.parameters())
         return groups
 
-    def on_train_step(self, step: int) -> None:
-        """Coarse-to-fine level for ``step`` (function-preserving upsample) and occupancy updates."""
+    def on_train_step(self, step: int) -> bool:
+        """Coarse-to-fine level for ``step`` (function-preserving upsample) and occupancy updates.
+
+        Returns whether the planes were upsampled (parameters rewritten outside the optimiser)."""
         level = self.initial_level + sum(1 for s in self.upsample_steps if step >= s)
+        upsampled = False
         if level > self.level:
             for field in self.fields:
-                field.set_level(level)
+                upsampled |= field.set_level(level)
         if (
             self.use_occupancy
             and step >= self.occupancy_warmup_steps
             and step % self.occupancy_update_every == 0
         ):
             self.occupancy.update(self.density)
+        return upsampled
 
     def extra_losses(
         self, output: RenderOutput, batch: Mapping[str, Any], *, step: int
@@ -302,18 +331,25 @@ class GridBackbone(Backbone):
         ex = output.extras
         if self.interlevel_weight > 0 and "proposal_weights" in ex:  # only with the proposal sampler
             losses["interlevel"] = self.interlevel_weight * interlevel_loss(
-                ex["t_edges"], ex["weights"], ex["proposal_edges"], ex["proposal_weights"]
+                ex["t_edges"], ex["weights"], ex["proposal_edges"], ex["proposal_weights"],
+                (ex["proposal_bounds_lo"], ex["proposal_bounds_hi"]) if "proposal_bounds_lo" in ex else None,
             )
         if self.tv_weight > 0:
-            tv = self.density_field.total_variation() + self.appearance_field.total_variation()
-            if self.proposal is not None:
-                tv = tv + self.proposal.field.total_variation()
-            losses["tv"] = self.tv_weight * tv
+            fields = [*self.fields, *([self.proposal.field] if self.proposal is not None else [])]
+            planes = [p for field in fields for p in field.effective_planes()]
+            losses["tv"] = self.tv_weight * plane_total_variation(*planes)  # one autograd node for all
         if self.distortion_weight > 0:
             losses["distortion"] = self.distortion_weight * distortion_loss(
                 ex["weights"], ex["s_edges"]
             ).mean()
         return losses
+
+    def sample_counts(self) -> tuple[int, int]:
+        """(sampler-pass, main) intervals per ray at the current coarse-to-fine level."""
+        k = self.level - self.initial_level  # upsample steps passed
+        if k < len(self.level_samples):
+            return self.level_samples[k]
+        return self.num_coarse_samples, self.num_samples
 
     # -- field --------------------------------------------------------------------------------
 
@@ -326,11 +362,12 @@ class GridBackbone(Backbone):
             return torch.ones(points.shape[0], dtype=torch.bool, device=points.device)
         return self.occupancy.query(points)
 
-    def _sampler_pass(self, rays: Rays, dir_norm: Tensor, jitter: bool) -> tuple[Tensor, Tensor, int]:
+    def _sampler_pass(self, rays: Rays, dir_norm: Tensor, jitter: bool, sc: int) -> tuple[Tensor, Tensor, int]:
         """Step 1: sampler edges (N, Sc + 1), weights (N, Sc) and the number of lookups made.
 
-        ``dir_norm``: (N,) lengths of the ray directions (interval lengths in ray-space units)."""
-        n, sc = len(rays), self.num_coarse_samples
+        ``dir_norm``: (N,) lengths of the ray directions (interval lengths in ray-space units); ``sc``:
+        intervals per ray."""
+        n = len(rays)
         o, d = rays.origins, rays.directions
         t = stratified_t(rays.near, rays.far, sc + 1, perturb=jitter)
         t = torch.cat([rays.near[:, None], t[:, 1:-1], rays.far[:, None]], dim=-1)
@@ -355,16 +392,18 @@ class GridBackbone(Backbone):
         o, d = rays.origins, rays.directions
         dir_norm = torch.linalg.vector_norm(d, dim=-1)
 
+        sc, sm = self.sample_counts()
+
         # 1. sampler pass
-        t_coarse, w_coarse, sampler_evals = self._sampler_pass(rays, dir_norm, jitter)
+        t_coarse, w_coarse, sampler_evals = self._sampler_pass(rays, dir_norm, jitter, sc)
 
         # 2. main intervals from the sampler's weights
-        sm = self.num_samples
         with torch.no_grad():
             w_c = w_coarse.detach()
             t_main = sample_pdf(t_coarse, padded_weights(w_c, self.pdf_padding), sm + 1, deterministic=not jitter)
             t_main = torch.sort(t_main, dim=-1).values
-            coarse_mass = outer_measure(t_main, t_coarse, w_c)  # (N, sm)
+            bounds = outer_measure_bounds(t_main, t_coarse)  # shared with the interlevel loss
+            coarse_mass = outer_measure(t_main, t_coarse, w_c, bounds)  # (N, sm)
         mid_main = 0.5 * (t_main[:, 1:] + t_main[:, :-1])
         pts_main = (o[:, None, :] + mid_main[..., None] * d[:, None, :]).reshape(-1, 3)
 
@@ -401,7 +440,9 @@ class GridBackbone(Backbone):
         extras = {"weights": weights, "t_samples": mid_main, "t_edges": t_main,
                   "s_edges": (t_main - rays.near[:, None]) / span}
         if self.proposal is not None:
-            extras.update(proposal_weights=w_coarse, proposal_edges=t_coarse)
+            # (N, sm) int64 each: the interlevel loss reuses the skip test's search of the same edges
+            extras.update(proposal_weights=w_coarse, proposal_edges=t_coarse,
+                          proposal_bounds_lo=bounds[0], proposal_bounds_hi=bounds[1])
         return RenderOutput(rgb=rgb, disparity=disparity, acc=acc, extras=extras, stats=stats)
 
 
@@ -423,13 +464,16 @@ def _check_config(**cfg: Any) -> None:
         int_at_least(key, 0)
     int_at_least("base_resolution", 2)
     int_at_least("proposal_resolution", 2)
-    need(len(cfg["resolutions"]) >= 1, "resolutions", "a non-empty list")
     base = cfg["base_resolution"]
-    for r in cfg["resolutions"]:
-        ratio = (r - 1) / (base - 1)
-        ok = r >= base and ratio == 2 ** round(math.log2(ratio))
-        need(ok, "resolutions", f"values (base_resolution - 1) * 2**k + 1 (base_resolution={base})")
+    for key in ("resolutions", "appearance_resolutions"):
+        need(len(cfg[key]) >= 1, key, "a non-empty list")
+        for r in cfg[key]:
+            ratio = (r - 1) / (base - 1)
+            ok = r >= base and ratio == 2 ** round(math.log2(ratio))
+            need(ok, key, f"values (base_resolution - 1) * 2**k + 1 (base_resolution={base})")
     need(all(s >= 0 for s in cfg["upsample_steps"]), "upsample_steps", "non-negative steps")
+    need(all(0.0 < f <= 1.0 for f in cfg["level_sample_fractions"]), "level_sample_fractions",
+         "fractions in (0, 1]")
     need(cfg["density_activation"] in DENSITY_ACTIVATIONS, "density_activation",
          f"one of {sorted(DENSITY_ACTIVATIONS)}")
     need(cfg["sampler"] in SAMPLERS, "sampler", f"one of {list(SAMPLERS)}")

@@ -90,6 +90,9 @@ class OccupancyGrid(nn.Module):
         # until the first update every cell counts as occupied
         self.register_buffer("occupied", torch.ones(r**3, dtype=torch.bool))
         self.register_buffer("num_updates", torch.zeros((), dtype=torch.int64))
+        # occupied_fraction() of the current mask; recomputed after an update or a state-dict load (the
+        # renderer reports it with every batch, and the mean over R^3 cells costs a pass over the mask)
+        self._occupied_fraction: float | None = None
 
     def query(self, points: Tensor) -> Tensor:
         """Whether each (P, 3) point lies in an occupied cell: (P,) bool."""
@@ -137,6 +140,14 @@ class OccupancyGrid(nn.Module):
         threshold = min(self.density_threshold, float(self.density_ema.mean()))
         self.occupied.copy_(self.density_ema > threshold)
         self.num_updates += 1
+        self._occupied_fraction = None
 
     def occupied_fraction(self) -> float:
-        return float(self.occupied.float().mean())
+        """Fraction of the cells that are occupied (cached until the mask changes)."""
+        if self._occupied_fraction is None:
+            self._occupied_fraction = float(self.occupied.float().mean())
+        return self._occupied_fraction
+
+    def _load_from_state_dict(self, *args, **kwargs) -> None:
+        super()._load_from_state_dict(*args, **kwargs)
+        self._occupied_fraction = None

@@ -24,26 +24,40 @@ from dofnerf.ops.volume import activate_density
 INTERLEVEL_EPS = 1e-7
 
 
-def outer_measure(t_query: Tensor, t_source: Tensor, w_source: Tensor) -> Tensor:
+def outer_measure_bounds(t_query: Tensor, t_source: Tensor) -> tuple[Tensor, Tensor]:
+    """Source edge indices that bracket each query interval (the search half of :func:`outer_measure`,
+    which depends on the edges only, so one search serves every weighting of the same edges).
+
+    Args:
+        t_query: (N, Q + 1) sorted query edges.
+        t_source: (N, S + 1) sorted source edges.
+    Returns:
+        lo, hi: (N, Q) int64: the source weights of intervals ``lo .. hi - 1`` overlap query interval j.
+    """
+    t_source = t_source.contiguous()
+    last = t_source.shape[-1] - 1
+    # largest source edge index i with t_source[i] <= query start  (interval containing the start)
+    lo = (torch.searchsorted(t_source, t_query[:, :-1].contiguous(), right=True) - 1).clamp(0, last)
+    # smallest source edge index i with t_source[i] >= query end  (end of the interval containing it)
+    hi = torch.searchsorted(t_source, t_query[:, 1:].contiguous(), right=False).clamp(0, last)
+    return lo, hi
+
+
+def outer_measure(
+    t_query: Tensor, t_source: Tensor, w_source: Tensor, bounds: tuple[Tensor, Tensor] | None = None
+) -> Tensor:
     """Total source weight of the source intervals that overlap each query interval.
 
     Args:
         t_query: (N, Q + 1) sorted query edges.
         t_source: (N, S + 1) sorted source edges.
         w_source: (N, S) non-negative source weights.
+        bounds: :func:`outer_measure_bounds` of the same edges, if already computed.
     Returns:
         (N, Q) outer measure (mip-NeRF 360 eq. 12).
     """
+    lo, hi = outer_measure_bounds(t_query, t_source) if bounds is None else bounds
     cum = torch.cat([torch.zeros_like(w_source[:, :1]), torch.cumsum(w_source, dim=-1)], dim=-1)
-    t_source = t_source.contiguous()
-    # largest source edge index i with t_source[i] <= query start  (interval containing the start)
-    lo = (torch.searchsorted(t_source, t_query[:, :-1].contiguous(), right=True) - 1).clamp(
-        0, t_source.shape[-1] - 1
-    )
-    # smallest source edge index i with t_source[i] >= query end  (end of the interval containing it)
-    hi = torch.searchsorted(t_source, t_query[:, 1:].contiguous(), right=False).clamp(
-        0, t_source.shape[-1] - 1
-    )
     return (torch.gather(cum, 1, hi) - torch.gather(cum, 1, lo)).clamp(min=0.0)
 
 
@@ -64,7 +78,8 @@ def outer_measure_reference(t_query: Tensor, t_source: Tensor, w_source: Tensor)
 
 
 def interlevel_loss(
-    t_main: Tensor, w_main: Tensor, t_proposal: Tensor, w_proposal: Tensor
+    t_main: Tensor, w_main: Tensor, t_proposal: Tensor, w_proposal: Tensor,
+    bounds: tuple[Tensor, Tensor] | None = None,
 ) -> Tensor:
     """mip-NeRF 360 proposal loss: mean over rays of sum ``max(0, w - outer)^2 / (w + eps)``.
 
@@ -73,11 +88,13 @@ def interlevel_loss(
     Args:
         t_main: (N, S + 1) main edges; w_main: (N, S) main weights.
         t_proposal: (N, P + 1) proposal edges; w_proposal: (N, P) proposal weights.
+        bounds: ``outer_measure_bounds(t_main, t_proposal)`` if already computed (the renderer's skip
+            test searches the same edges).
     Returns:
         () scalar.
     """
     w = w_main.detach()
-    outer = outer_measure(t_main.detach(), t_proposal.detach(), w_proposal)
+    outer = outer_measure(t_main.detach(), t_proposal.detach(), w_proposal, bounds)
     return ((w - outer).clamp(min=0.0).square() / (w + INTERLEVEL_EPS)).sum(dim=-1).mean()
 
 

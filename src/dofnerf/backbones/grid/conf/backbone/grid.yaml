@@ -8,6 +8,8 @@ _target_: dofnerf.backbones.grid.model.GridBackbone
 # tri-plane fields: final resolution per scale, each (base_resolution - 1) * 2**k + 1
 resolutions: [17, 65]
 base_resolution: 17
+# the appearance field's scales; null = the same as `resolutions`
+appearance_resolutions: null
 # coarse-to-fine: the level goes up by one at each of these steps (the 65 scale reads 17 -> 33 -> 65;
 # the 17 scale stays at 17)
 upsample_steps: [100, 200]
@@ -22,9 +24,12 @@ density_activation: trunc_exp
 sampler: proposal
 num_coarse_samples: 32
 num_samples: 24
+# fraction of both interval counts while the planes are at the coarser levels (17, 33): 16 / 12 and
+# 24 / 18 intervals; a coarse plane has no detail that more samples would resolve (docs/backbones.md)
+level_sample_fractions: [0.5, 0.75]
 pdf_padding: 0.8       # fraction of the sampling mass spread uniformly (docs/backbones.md)
 proposal_resolution: 65
-proposal_features: 8
+proposal_features: 4
 proposal_hidden: 16
 # occupancy grid
 occupancy: true
