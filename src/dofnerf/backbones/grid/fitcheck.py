@@ -138,7 +138,7 @@ def make_optimizer(model: GridBackbone, lr_scale: float = 1.0) -> torch.optim.Op
     lrs = model.default_lrs()
     groups = [{"params": p, "lr": lrs[name] * lr_scale, "name": name}
               for name, p in model.param_groups().items()]
-    return torch.optim.Adam(groups, **model.adam_defaults())  # the settings dofnerf-train uses
+    return torch.optim.Adam(groups, fused=True, **model.adam_defaults())  # the settings dofnerf-train uses
 
 
 def held_out_psnr(model: GridBackbone, scene: SyntheticScene) -> tuple[float, dict]:
