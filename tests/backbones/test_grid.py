@@ -48,6 +48,7 @@ TINY = dict(
     num_coarse_samples=16,
     num_samples=8,
     level_sample_fractions=[],  # the final counts at every level (test_level_sample_fractions)
+    sampler="proposal",  # the tests of the proposal path; sampler="field" where they say so
     proposal_resolution=9,
     proposal_features=4,
     proposal_hidden=8,

@@ -5,10 +5,11 @@ coarse-to-fine schedule: a *density* field with few channels, read at every samp
 *appearance* field with more channels, read only where a sample contributes (TensoRF's split). Per
 batch of rays (docs/backbones.md has the design and the figures):
 
-1. sampler pass: ``num_coarse_samples`` stratified intervals on [near, far]. Their density comes from a
-   tiny density-only proposal grid trained with the interlevel loss (``sampler: proposal``, the
-   default; mip-NeRF 360) or from the main density field itself, forward only, without gradient
-   (``sampler: field``: no second grid, 0.06 dB behind on the built-in scene, docs/backbones.md).
+1. sampler pass: ``num_coarse_samples`` stratified intervals on [near, far]. Their density comes from
+   the main density field itself, forward only, without gradient (``sampler: field``, the default since
+   the seventh session: no second grid, 9% less time per step than the proposal grid and within
+   0.03 dB of it from step 400 on with parameter averages, docs/backbones.md) or from a tiny
+   density-only proposal grid trained with the interlevel loss (``sampler: proposal``, mip-NeRF 360).
    Midpoints in unoccupied cells get density 0 without a lookup;
 2. main samples: ``num_samples`` intervals drawn by inverse-CDF sampling of the sampler's weights, a
    fraction ``pdf_padding`` (0.8) of each ray's mass spread uniformly over the depths the sampler has not
@@ -176,7 +177,7 @@ class GridBackbone(Backbone):
         hidden: int = 64,
         dir_freqs: int = 2,
         density_activation: str = "trunc_exp",
-        sampler: str = "proposal",
+        sampler: str = "field",
         num_coarse_samples: int = 32,
         num_samples: int = 24,
         level_sample_fractions: Sequence[float] = (0.5, 0.75),

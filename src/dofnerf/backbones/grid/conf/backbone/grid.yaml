@@ -20,8 +20,9 @@ density_hidden: 16
 hidden: 64
 dir_freqs: 2
 density_activation: trunc_exp
-# sampling: proposal (a tiny proposal grid) | field (a forward-only pass of the density field)
-sampler: proposal
+# sampling: field (a forward-only pass of the density field) | proposal (a tiny proposal grid trained
+# with the interlevel loss; 9% more time per step for the same PSNR on the built-in scene)
+sampler: field
 num_coarse_samples: 32
 num_samples: 24
 # fraction of both interval counts while the planes are at the coarser levels (17, 33): 16 / 12 and
