@@ -237,7 +237,7 @@ class DofNerfModule(L.LightningModule):
         lrs = self._set_learning_rates(raw_optimizer, step)
         if self.backbone.on_train_step(step) and self.parameter_ema is not None:
             # the backbone rewrote its parameters (an upsampling): the averages restart from them
-            self.parameter_ema.reset([p for _, p in self._averaged_parameters()])
+            self.parameter_ema.reset(self._averaged_tensors())
         device = self.device
 
         _sync(device)
@@ -255,7 +255,7 @@ class DofNerfModule(L.LightningModule):
             torch.nn.utils.clip_grad_norm_(self.parameters(), float(clip))
         optimizer.step()
         if self.parameter_ema is not None:
-            self.parameter_ema.update([p for _, p in self._averaged_parameters()])
+            self.parameter_ema.update(self._averaged_tensors())
         _sync(device)
         t4 = time.perf_counter()
         self._record(f"{label}_forward_ms", (t2 - t0) * 1e3)
@@ -284,20 +284,24 @@ class DofNerfModule(L.LightningModule):
         """The backbone's trained parameters, in a fixed order (the lens is not averaged)."""
         return [(name, p) for name, p in self.backbone.named_parameters() if p.requires_grad]
 
+    def _averaged_tensors(self) -> list[torch.nn.Parameter]:
+        """:meth:`_averaged_parameters` without the names, in the order of ``parameter_ema``'s buffers."""
+        return [p for _, p in self._averaged_parameters()]
+
     @contextmanager
     def averaged_weights(self) -> Iterator[None]:
         """Within the block the backbone holds the parameter averages, if the run keeps them."""
         if self.parameter_ema is None:
             yield
             return
-        with self.parameter_ema.applied([p for _, p in self._averaged_parameters()]):
+        with self.parameter_ema.applied(self._averaged_tensors()):
             yield
 
     def apply_averaged_weights(self) -> None:
         """Overwrite the backbone's parameters with their averages (after training, and when a saved
         run is loaded for evaluation or rendering); no-op without ``train.ema_decay``."""
         if self.parameter_ema is not None:
-            self.parameter_ema.copy_to([p for _, p in self._averaged_parameters()])
+            self.parameter_ema.copy_to(self._averaged_tensors())
 
     def _logs_this_step(self) -> bool:
         """Whether the loggers write this step (trainer.log_every_n_steps): ``self.log`` costs about

@@ -84,8 +84,8 @@ class _TriPlaneLookup(torch.autograd.Function):
     stack of the unbind, the select's zero-filled gradient) before ``grid_sample``'s backward runs. Here
     the three factor gradients are written straight into the one buffer that
     ``grid_sampler_2d_backward`` reads, which asks only for the planes' gradient (the sampling grid
-    holds sample positions, never trained). 2.1 -> 1.4 ms per CPU step's lookups with their backward
-    (docs/backbones.md). Gradients are tested against autograd through
+    holds sample positions, never trained). About 7% less time for a two-scale lookup with its backward
+    on 2 CPU threads (2.80 -> 2.59 ms for 7000 points and 8 channels, docs/backbones.md). Gradients are tested against autograd through
     :func:`triplane_features_reference` and by ``gradcheck``.
     """
 
@@ -357,7 +357,3 @@ class TriPlaneField(nn.Module):
                 param.copy_(upsample_plane(current[s], param.shape[-1]))
         self.level.fill_(level)
         return True
-
-    def total_variation(self) -> Tensor:
-        """Plane TV summed over scales, on the planes read at the current level."""
-        return plane_total_variation(*self.effective_planes())

@@ -25,6 +25,7 @@ import argparse
 import json
 import math
 import time
+from contextlib import nullcontext
 from dataclasses import dataclass
 
 import torch
@@ -194,10 +195,7 @@ class _FitRun:
         self.rng_state = torch.get_rng_state()
 
     def evaluate(self, step: int, scene: SyntheticScene) -> dict:
-        if self.ema is not None:
-            with self.ema.applied(self.params):
-                held_psnr, stats = held_out_psnr(self.model, scene)
-        else:
+        with self.ema.applied(self.params) if self.ema is not None else nullcontext():
             held_psnr, stats = held_out_psnr(self.model, scene)
         mse = sum(self.train_mse) / max(len(self.train_mse), 1)
         train_psnr = -10.0 * math.log10(max(mse, 1e-12)) if self.train_mse else float("nan")

@@ -333,7 +333,7 @@ class GridBackbone(Backbone):
         if self.interlevel_weight > 0 and "proposal_weights" in ex:  # only with the proposal sampler
             losses["interlevel"] = self.interlevel_weight * interlevel_loss(
                 ex["t_edges"], ex["weights"], ex["proposal_edges"], ex["proposal_weights"],
-                (ex["proposal_bounds_lo"], ex["proposal_bounds_hi"]) if "proposal_bounds_lo" in ex else None,
+                (ex["proposal_bounds_lo"], ex["proposal_bounds_hi"]),
             )
         if self.tv_weight > 0:
             fields = [*self.fields, *([self.proposal.field] if self.proposal is not None else [])]
