@@ -165,4 +165,6 @@ def test_command_line_narrows_a_sweep_to_one_cell():
 def test_sweep_dirs_are_readable_and_deterministic():
     a = compose(["+sweep=paper/tab6", "experiment=paper/ablation_camera", "+cell=aperture_only"])
     b = compose(["+sweep=paper/tab6", "experiment=paper/ablation_camera", "+cell=aperture_only"])
-    assert a.hydra.sweep.subdir == b.hydra.sweep.subdir == "triplet-camera/dof-nerf-aperture_only-paper-s0"
+    from dofnerf.config import config_hash
+
+    assert a.hydra.sweep.subdir == b.hydra.sweep.subdir == f"triplet-camera/dof-nerf-aperture_only-paper-s0-h{config_hash(a)[:8]}"

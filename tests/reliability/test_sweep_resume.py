@@ -37,8 +37,13 @@ def _env() -> dict:
 
 
 def _cell(out_root: Path, method: str, seed: int) -> Path:
-    """Run folder of one cell (hydra.sweep.dir / run_name of conf/train.yaml)."""
-    return out_root / "multirun" / "builtin-cards" / f"{method}-nerf-learn_both-smoke-s{seed}"
+    """Run folder of one cell (hydra.sweep.dir / run_name of conf/train.yaml, the config hash included)."""
+    from dofnerf.config import config_hash, compose
+
+    cfg = compose([f"method={method}", f"seed={seed}", "profile=smoke", f"output_root={out_root}", "threads=1",
+                   "trainer.enable_progress_bar=false"])
+    name = f"{method}-nerf-learn_both-smoke-s{seed}-h{config_hash(cfg)[:8]}"
+    return out_root / "multirun" / "builtin-cards" / name
 
 
 def _run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess:

@@ -175,3 +175,30 @@ def test_tables_cli_arguments(capsys):
         with pytest.raises(SystemExit) as exc:
             run(argv)
         assert exc.value.code == 2 and capsys.readouterr().err.startswith("error: ")
+
+
+def test_cells_that_differ_only_in_a_plain_key_are_separate_rows(tmp_path):
+    """A table sweep with an extra swept key: one row per configuration, labelled by the key that tells
+    them apart, and the table lists the keys that vary between its cells."""
+    out_root = tmp_path / "runs"
+    task = ["+sweep=bench/tab3", "profile=smoke", f"output_root={out_root}", "data.scene=cards"]
+    cfg = compose(task)
+    table_dir = Path(cfg.hydra.sweep.dir)
+    table_dir.mkdir(parents=True)
+    record = OmegaConf.to_container(cfg, resolve=False)
+    record["hydra"]["overrides"]["task"].append("train.lr=1e-3,5e-3")  # as Hydra records a swept key
+    OmegaConf.save(OmegaConf.create(record), table_dir / "multirun.yaml")
+    cells = expected_cells(read_multirun(table_dir / "multirun.yaml"), table_dir)
+    assert len(cells) == 4 and len({c.run_dir for c in cells}) == 4 and len({c.config_hash for c in cells}) == 4
+    assert {c.key.variant for c in cells} == {"train.lr=0.001", "train.lr=0.005"}
+    for number, cell in enumerate(cells):
+        metrics = _metrics(cell.key, 20.0 + number, 0.5, None)
+        metrics["identity"]["config_hash"] = cell.config_hash
+        metrics["config"] = cell.config
+        atomic_write_json(cell.run_dir / "metrics.json", metrics)
+    md = (build_report(table_dir, tmp_path / "report").out_dir / "tab3.md").read_text()
+    assert "All cells finished." in md and "two finished runs" not in md
+    for value in ("0.001", "0.005"):
+        assert f"| ours [train.lr={value}] |" in md and f"NeRF [train.lr={value}]" in md
+    assert "Keys that vary between cells:" in md and "train.lr" in md
+    assert md.count("Mean gain of both") == 1 and "2 scene(s)" in md  # one gain per configuration

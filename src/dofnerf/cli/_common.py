@@ -6,6 +6,7 @@ import functools
 import sys
 from typing import Callable, TypeVar
 
+import dofnerf.config  # noqa: F401 - registers the run-folder resolver before Hydra composes (also in launcher workers)
 from dofnerf.errors import USER_ERROR_EXIT_CODE, DofnerfError
 
 F = TypeVar("F", bound=Callable)

@@ -15,13 +15,17 @@ defaults:
   - experiment: null
 
 seed: 0
-# Where runs go. A run's folder is deterministic (scene, method, backbone, lens row, seed) so a rerun
-# of a finished cell is skipped and an interrupted one resumes.
+# Where runs go. A run's folder says what it trains: data, scene, method, backbone, lens row, profile and
+# seed, then the overrides that the name does not already say (e.g. train.lr=0.001) and h<hash>, the
+# first digits of the config hash (every key that changes training changes it). A rerun of a finished
+# cell is skipped, an interrupted one resumes, and a folder that holds another configuration is refused
+# (force=true overwrites it).
 output_root: runs
-run_name: ${hydra:runtime.choices.data}-${data.scene}/${hydra:runtime.choices.method}-${hydra:runtime.choices.backbone}-${hydra:runtime.choices.lens}-${hydra:runtime.choices.profile}-s${seed}
-# resume=true continues from <run_dir>/checkpoints/last.ckpt; or give a checkpoint path.
+run_name: ${hydra:runtime.choices.data}-${data.scene}/${hydra:runtime.choices.method}-${hydra:runtime.choices.backbone}-${hydra:runtime.choices.lens}-${hydra:runtime.choices.profile}-s${seed}${dofnerf.run_suffix:}
+# resume=true continues from <run_dir>/checkpoints/last.ckpt when its config hash matches; or give a
+# checkpoint path (of the same configuration).
 resume: true
-# Re-run even if metrics.json says the run finished.
+# Train from scratch in the run folder: overwrites a finished run, a checkpoint or another configuration.
 force: false
 # A folder of finished runs (searched recursively): a run whose config hash equals one of them is
 # copied from it instead of trained (the bench sweeps set it, so cells shared by tables train once).

@@ -122,11 +122,15 @@ class DofNerfModule(L.LightningModule):
         cfg: the resolved run config (plain dict): keys backbone, method, lens, train, watchdog, seed.
         scene_info: passed to the backbone's constructor.
         num_images: number of images (lens parameters are per image).
+        identity: the run's ``{"config_hash", "config"}``, saved in checkpoints.
     """
 
-    def __init__(self, cfg: dict, scene_info: SceneInfo, num_images: int) -> None:
+    def __init__(self, cfg: dict, scene_info: SceneInfo, num_images: int, *, identity: Optional[dict] = None) -> None:
         super().__init__()
         self.cfg = cfg
+        # {"config_hash", "config"} of the run (lit/run.py): saved in every checkpoint, so that a resume
+        # can tell a checkpoint of another configuration
+        self.identity = identity
         self.scene_info = scene_info
         self.backbone: Backbone = instantiate(_as_node(cfg["backbone"]), "backbone", scene_info=scene_info)
         if not isinstance(self.backbone, Backbone):
@@ -583,6 +587,7 @@ class DofNerfModule(L.LightningModule):
             "scatter_skipped": self.scatter_skipped,
             "in_focus_ray_steps": self.in_focus_ray_steps,
             "lens_init_report": self.lens_init_report,
+            **(self.identity or {}),
         }
 
     def on_load_checkpoint(self, checkpoint: dict) -> None:

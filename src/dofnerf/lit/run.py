@@ -24,7 +24,15 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from dofnerf.api import SceneInfo
-from dofnerf.config import config_hash, group_choice, plain_config, validate_train_config
+from dofnerf.config import (
+    config_differences,
+    config_hash,
+    describe_differences,
+    group_choice,
+    hashed_config,
+    plain_config,
+    validate_train_config,
+)
 from dofnerf.errors import ConfigError, DofnerfError
 from dofnerf.io import atomic_write_json, write_png
 
@@ -138,8 +146,15 @@ def find_resume_checkpoint(cfg: DictConfig, run_dir: Path) -> Optional[str]:
     return str(path)
 
 
-def check_checkpoint(path: str) -> None:
-    """Refuse a corrupt or foreign checkpoint with one clear message."""
+#: The run folder's record of which configuration it trains (written before the first step).
+RUN_CONFIG_FILE = "run_config.json"
+#: Where a checkpoint keeps the config hash and config of the run that wrote it (under "dofnerf").
+CHECKPOINT_IDENTITY_KEYS = ("config_hash", "config")
+
+
+def check_checkpoint(path: str, wanted: Optional[dict] = None) -> None:
+    """Refuse a corrupt or foreign checkpoint with one clear message; with ``wanted`` (the run's
+    ``{"config_hash", "config"}``) also one written by another configuration."""
     try:
         ckpt = torch.load(path, map_location="cpu", weights_only=False)
     except Exception as exc:  # noqa: BLE001
@@ -148,6 +163,111 @@ def check_checkpoint(path: str) -> None:
         ) from None
     if not isinstance(ckpt, dict) or "state_dict" not in ckpt or "global_step" not in ckpt:
         raise DofnerfError(f"{path}: not a dofnerf checkpoint (no state_dict / global_step); pass resume=false")
+    if wanted is None:
+        return
+    extra = ckpt.get("dofnerf") or {}
+    stored = extra.get("config_hash")
+    if stored is None:
+        raise DofnerfError(f"{path}: the checkpoint does not say which configuration wrote it (no config hash); "
+                           "pass resume=false to train from scratch, or force=true to overwrite the run folder")
+    if stored != wanted["config_hash"]:
+        diffs = config_differences(extra.get("config") or {}, wanted["config"])
+        raise DofnerfError(
+            f"{path}: the checkpoint was written by another configuration (config hash {stored}, this run "
+            f"{wanted['config_hash']}; keys that differ: {describe_differences(diffs)}); pass resume=false "
+            "to train from scratch, or force=true to overwrite the run folder")
+
+
+def run_identity(cfg: DictConfig) -> dict:
+    """``{"config_hash", "config"}``: what a run folder, its checkpoints and metrics.json record."""
+    config = hashed_config(cfg)
+    return {"config_hash": config_hash(cfg), "config": config}
+
+
+def stored_identity(run_dir: Path) -> Optional[dict]:
+    """The configuration a run folder holds: from run_config.json, else metrics.json (older runs);
+    ``{"config_hash", "config" (or None), "source"}``, or None for a folder that holds no run."""
+    import json
+
+    for name in (RUN_CONFIG_FILE, METRICS_FILE):
+        path = run_dir / name
+        if not path.is_file():
+            continue
+        try:
+            record = json.loads(path.read_text())
+        except (OSError, ValueError):
+            raise DofnerfError(f"{path}: unreadable; delete it or pass force=true to overwrite {run_dir}") from None
+        if name == METRICS_FILE:
+            record = {**(record.get("identity") or {}), "config": record.get("config")}
+        return {"config_hash": record.get("config_hash"), "config": record.get("config"), "source": path}
+    return None
+
+
+def default_run_dir(cfg: DictConfig) -> Optional[Path]:
+    """Where this configuration's run goes by default: ``output_root`` / the ``run_name`` of
+    conf/train.yaml (whatever ``run_name`` or ``hydra.run.dir`` the command line set), or None when
+    it cannot be resolved (no Hydra context)."""
+    from dofnerf.config import CONF_DIR
+
+    try:
+        template = OmegaConf.to_container(OmegaConf.load(CONF_DIR / "train.yaml"), resolve=False)["run_name"]
+        copy = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))
+        OmegaConf.update(copy, "run_name", template, force_add=True)
+        return Path(str(copy.output_root)) / str(copy.run_name)
+    except Exception:  # noqa: BLE001 - outside a Hydra run the hydra: interpolations cannot resolve
+        return None
+
+
+#: Run-folder entries that ``force=true`` removes before training from scratch (Hydra's .hydra stays).
+RUN_OUTPUTS = ("checkpoints", "logs", "previews", "renders", "metrics.json", "failed.json", RUN_CONFIG_FILE)
+
+
+def clear_run_outputs(run_dir: Path) -> None:
+    """Remove what an earlier run left in ``run_dir`` (:data:`RUN_OUTPUTS`), for ``force=true``."""
+    import shutil
+
+    for name in RUN_OUTPUTS:
+        path = run_dir / name
+        if path.is_dir():
+            shutil.rmtree(path)
+        elif path.exists():
+            path.unlink()
+
+
+def claim_run_folder(cfg: DictConfig, run_dir: Path, identity: dict) -> Optional[dict]:
+    """Make ``run_dir`` this configuration's folder before any work.
+
+    - a finished run of the same configuration: return its metrics (the caller skips training);
+    - a folder that holds another configuration: stop with one message naming the folders and the
+      keys that differ, unless ``force=true``;
+    - ``force=true``: clear what an earlier run left (:data:`RUN_OUTPUTS`) and train from scratch.
+
+    Otherwise record the configuration in run_config.json and return None (train or resume).
+    """
+    import json
+
+    force = bool(cfg.get("force", False))
+    stored = stored_identity(run_dir)
+    if stored is not None and stored["config_hash"] != identity["config_hash"] and not force:
+        own = default_run_dir(cfg)
+        where = f"; this configuration's own folder is {own}" if own is not None and own != run_dir else ""
+        if stored["config"] is not None:
+            keys = describe_differences(config_differences(stored["config"], identity["config"]))
+        else:
+            keys = "unknown (the folder does not record its config)"
+        raise DofnerfError(
+            f"{run_dir} holds a run of another configuration (config hash {stored['config_hash']} in "
+            f"{stored['source'].name}, this run {identity['config_hash']}; keys that differ: {keys}){where}; "
+            f"pass force=true to overwrite {run_dir}")
+    if force:
+        clear_run_outputs(run_dir)
+    elif (run_dir / METRICS_FILE).is_file():
+        print(f"{run_dir}: already finished (metrics.json present, same config hash {identity['config_hash']}); "
+              "pass force=true to train again")
+        return json.loads((run_dir / METRICS_FILE).read_text())
+    if not (run_dir / RUN_CONFIG_FILE).is_file():
+        atomic_write_json(run_dir / RUN_CONFIG_FILE, identity)
+    return None
 
 
 def train_run(cfg: DictConfig) -> dict:
@@ -171,13 +291,11 @@ def train_run(cfg: DictConfig) -> dict:
     set_threads(cfg)
     quiet_lightning()
     run_dir = resolve_run_dir(cfg)
-    metrics_path = run_dir / METRICS_FILE
-    if metrics_path.is_file() and not cfg.get("force", False):
-        import json
-
-        print(f"{run_dir}: already finished (metrics.json present); pass force=true to train again")
-        return json.loads(metrics_path.read_text())
-    if cfg.get("reuse_from") and not cfg.get("force", False):
+    identity = run_identity(cfg)
+    finished = claim_run_folder(cfg, run_dir, identity)
+    if finished is not None:
+        return finished
+    if cfg.get("reuse_from") and not cfg.get("force", False) and not (run_dir / "checkpoints" / "last.ckpt").is_file():
         reused = reuse_finished_run(cfg, run_dir, Path(str(cfg.reuse_from)))
         if reused is not None:
             return reused
@@ -205,11 +323,11 @@ def train_run(cfg: DictConfig) -> dict:
     )
     datamodule.setup()
     plain = plain_config(cfg)
-    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
+    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images, identity=identity)
 
     ckpt_path = find_resume_checkpoint(cfg, run_dir)
     if ckpt_path is not None:
-        check_checkpoint(ckpt_path)
+        check_checkpoint(ckpt_path, identity)
         print(f"resuming from {ckpt_path}")
     curve = CurveCallback(
         every=int(cfg.eval.curve_every),
@@ -268,7 +386,7 @@ def train_run(cfg: DictConfig) -> dict:
 
 FAILED_FILE = "failed.json"
 #: Run-folder entries not copied when a finished run is reused (large and only needed to resume).
-REUSE_SKIP = ("checkpoints", ".hydra", FAILED_FILE)
+REUSE_SKIP = ("checkpoints", ".hydra", FAILED_FILE, RUN_CONFIG_FILE)
 
 
 def find_finished_twin(cfg: DictConfig, root: Path, run_dir: Path) -> Optional[Path]:
@@ -317,6 +435,8 @@ def reuse_finished_run(cfg: DictConfig, run_dir: Path, root: Path) -> Optional[d
     metrics["identity"]["run_dir"] = str(run_dir)
     metrics["reused_from"] = str(twin)
     save_config_copy(cfg, run_dir)
+    metrics.setdefault("config", hashed_config(cfg))
+    atomic_write_json(run_dir / RUN_CONFIG_FILE, run_identity(cfg))
     atomic_write_json(run_dir / METRICS_FILE, metrics)
     print(f"{run_dir}: reused the finished run {twin} (same config hash {metrics['identity']['config_hash']})")
     return metrics
@@ -424,6 +544,7 @@ def finish_run(cfg, module, scene, run_dir: Path, *, curve, wall_seconds: float,
             "config_hash": config_hash(cfg),
             "run_dir": str(run_dir),
         },
+        "config": hashed_config(cfg),
         "metrics": score_summary(result, str(cfg.eval.lpips_net), lpips),
         "views": result["views"],
         "steps": int(module.global_step),

@@ -45,12 +45,20 @@ ROWS_BY_FLAGS = {(True, True): "both", (True, False): "aperture_only", (False, T
 
 @dataclass(frozen=True, order=True)
 class CellKey:
-    """What a table cell is: the scene, the model row (baseline | both | aperture_only | focus_only)
-    and the backbone."""
+    """What a table cell is: the scene, the model row (baseline | both | aperture_only | focus_only),
+    the backbone, and ``variant``: the values of the keys that tell apart cells of the same scene, row
+    and backbone (a sweep over ``train.lr`` on top of a table gives ``train.lr=0.001`` and
+    ``train.lr=0.005``; empty when the scene, row and backbone say it all)."""
 
     scene: str
     row: str
     backbone: str
+    variant: str = ""
+
+    @property
+    def base(self) -> "CellKey":
+        """The key without its variant."""
+        return CellKey(self.scene, self.row, self.backbone)
 
 
 @dataclass
@@ -63,6 +71,15 @@ class Run:
     status: str                      # finished | failed | unreadable
     note: str = ""
 
+    @property
+    def config_hash(self) -> Optional[str]:
+        return ((self.metrics or {}).get("identity") or {}).get("config_hash")
+
+    @property
+    def config(self) -> Optional[dict]:
+        """The run's resolved training config (metrics.json ``config``; None for older runs)."""
+        return (self.metrics or {}).get("config")
+
 
 @dataclass
 class ExpectedCell:
@@ -72,6 +89,8 @@ class ExpectedCell:
     key: Optional[CellKey]
     run_dir: Optional[Path]
     command: str
+    config_hash: Optional[str] = None
+    config: Optional[dict] = None
 
 
 @dataclass
@@ -89,6 +108,7 @@ class TableRuns:
     extra: list[Run] = field(default_factory=list)           # finished runs the sweep did not expect
     notes: list[str] = field(default_factory=list)
     launch_command: Optional[str] = None
+    varying_keys: list[str] = field(default_factory=list)     # config keys whose values differ between cells
 
 
 # --------------------------------------------------------------------------------------------------
@@ -233,6 +253,14 @@ def read_multirun(path: Path) -> SweepRecord:
     )
 
 
+def _plain_overrides(overrides: Sequence[str]) -> list[str]:
+    """``overrides`` without the swept ones (``key=a,b``, ``key=range(...)``): what composes one config."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    parser = OverridesParser.create()
+    return [o for o in overrides if not parser.parse_override(o).is_sweep_override()]
+
+
 def _value(override: str) -> str:
     return override.split("=", 1)[1] if "=" in override else ""
 
@@ -248,10 +276,12 @@ def expected_cells(record: SweepRecord, table_dir: Path) -> list[ExpectedCell]:
     if not any(_override_key(o) in ("+sweep", "sweep") for o in task):
         task.insert(0, f"+sweep={record.sweep_name}")
     try:
-        base = sweep_config(record.sweep_name, record.hydra_overrides + task)
+        base = sweep_config(record.sweep_name, record.hydra_overrides + _plain_overrides(task))
         params = OmegaConf.to_container(base.hydra.sweeper.params, resolve=False) or {}
         jobs = expand_sweep(params, task)
         cells = []
+        from dofnerf.config import config_hash, hashed_config
+
         for job in jobs:
             cfg = sweep_config(record.sweep_name, record.hydra_overrides + job)
             subdir = str(cfg.hydra.sweep.subdir)
@@ -260,13 +290,75 @@ def expected_cells(record: SweepRecord, table_dir: Path) -> list[ExpectedCell]:
                 key=key_from_config(cfg),
                 run_dir=table_dir / subdir,
                 command=command_for(record.hydra_overrides + job, record.cwd),
+                config_hash=config_hash(cfg),
+                config=hashed_config(cfg),
             ))
+        assign_variants(cells)
     except DofnerfError:
         raise
     except Exception as exc:  # noqa: BLE001 - Hydra composition errors carry the useful message
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise DofnerfError(f"cannot compose the cells of sweep {record.sweep_name}: {first}") from None
     return cells
+
+
+# --------------------------------------------------------------------------------------------------
+# configurations: variants and the keys that vary
+
+#: Most keys of one top-level section listed one by one in "keys that vary"; more print as ``<section>.*``.
+VARYING_KEYS_PER_SECTION = 4
+
+
+def varying_keys(configs: Sequence[Optional[dict]]) -> list[str]:
+    """Dotted config keys whose values differ between ``configs`` (None entries ignored), sorted."""
+    from dofnerf.config import flatten_config
+
+    flat = [flatten_config(c) for c in configs if c is not None]
+    if len(flat) < 2:
+        return []
+    keys = sorted(set().union(*flat))
+    missing = object()
+    return [k for k in keys if len({repr(f.get(k, missing)) for f in flat}) > 1]
+
+
+def summarise_keys(keys: Sequence[str]) -> list[str]:
+    """``keys`` with each top-level section of more than VARYING_KEYS_PER_SECTION keys folded into
+    ``<section>.* (N keys)``."""
+    sections: dict[str, list[str]] = {}
+    for key in keys:
+        sections.setdefault(key.split(".")[0], []).append(key)
+    out = []
+    for section, members in sections.items():
+        if len(members) > VARYING_KEYS_PER_SECTION:
+            out.append(f"{section}.* ({len(members)} keys)")
+        else:
+            out.extend(members)
+    return out
+
+
+def _variant_label(config: Optional[dict], keys: Sequence[str]) -> str:
+    from dofnerf.config import flatten_config
+
+    flat = flatten_config(config or {})
+    return ",".join(f"{k}={flat.get(k, '<absent>')}" for k in keys)
+
+
+def assign_variants(cells: Sequence[Any]) -> None:
+    """Give cells that share a scene, row and backbone a ``variant``: the values of the config keys
+    that differ between them (cells: anything with ``key`` and ``config``; changed in place)."""
+    groups: dict[CellKey, list[Any]] = {}
+    for cell in cells:
+        if cell.key is not None:
+            groups.setdefault(cell.key.base, []).append(cell)
+    for base, members in groups.items():
+        if len(members) < 2:
+            continue
+        keys = varying_keys([m.config for m in members])
+        for member in members:
+            label = _variant_label(member.config, keys) if keys else ""
+            if not label or any(o is not member and o.config == member.config for o in members):
+                label = f"h{(getattr(member, 'config_hash', None) or '?')[:8]}" + (f",{label}" if label else "")
+            member.key = CellKey(base.scene, base.row, base.backbone, label)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -340,19 +432,14 @@ def collect_table(table: int, table_dir: Path, suite: Optional[str], sibling: Op
         result.notes.append(f"table {table} was not launched ({table_dir} has no {MULTIRUN_FILE})")
 
     runs = [load_run(p) for p in find_metrics(table_dir)] if table_dir.is_dir() else []
-    finished: dict[CellKey, Run] = {}
-    for run in runs:
-        if run.status == "finished" and run.key is not None:
-            if run.key in finished:
-                result.notes.append(f"two finished runs for {run.key}: kept {finished[run.key].path}, ignored {run.path}")
-                continue
-            finished[run.key] = run
-    result.runs = finished
-
     try:
         result.expected = expected_cells(record, table_dir) if record.sweep_name else []
     except DofnerfError as exc:
         result.notes.append(f"{exc}; only the runs found are reported")
+    result.runs = match_runs(result, [r for r in runs if r.status == "finished" and r.key is not None])
+    finished = result.runs
+    configs = [c.config for c in result.expected] or [r.config for r in finished.values()]
+    result.varying_keys = varying_keys(configs)
     started = set(started_run_dirs(table_dir)) if table_dir.is_dir() else set()
     bad_by_dir = {run.path.parent: run for run in runs if run.status != "finished"}
     expected_keys = set()
@@ -378,6 +465,45 @@ def collect_table(table: int, table_dir: Path, suite: Optional[str], sibling: Op
     if not result.expected and not finished and record.sweep_name is None:
         result.notes.append(f"table {table}: no sweep record and no suite given; pass suite=paper|bench")
     return result
+
+
+def match_runs(result: TableRuns, finished: Sequence[Run]) -> dict[CellKey, Run]:
+    """Finished runs by cell: a run belongs to the expected cell with its config hash (so two runs that
+    share a scene, row and backbone but not a configuration are two cells); a run without a recorded
+    hash (older metrics.json) to the one expected cell of its scene, row and backbone. Runs the sweep
+    did not expect keep their own key (with a variant where they collide). Duplicates are noted."""
+    by_hash = {c.config_hash: c for c in result.expected if c.config_hash}
+    by_base: dict[CellKey, list[ExpectedCell]] = {}
+    for cell in result.expected:
+        if cell.key is not None:
+            by_base.setdefault(cell.key.base, []).append(cell)
+    out: dict[CellKey, Run] = {}
+    unexpected: list[Run] = []
+    for run in finished:
+        cell = by_hash.get(run.config_hash) if run.config_hash else None
+        if cell is None and run.config_hash is None and len(by_base.get(run.key.base, [])) == 1:
+            cell = by_base[run.key.base][0]
+        if cell is None:
+            unexpected.append(run)
+            continue
+        if cell.key in out:
+            result.notes.append(f"two finished runs for {cell.key}: kept {out[cell.key].path}, ignored {run.path}")
+            continue
+        run.key = cell.key
+        out[cell.key] = run
+    expected_bases = {c.key.base for c in result.expected if c.key is not None}
+    taken = {k.base for k in out}
+    assign_variants([r for r in unexpected])
+    for run in unexpected:
+        if run.key.base in expected_bases or run.key.base in taken:
+            # another configuration of an expected cell (e.g. launched with extra overrides)
+            run.key = CellKey(run.key.scene, run.key.row, run.key.backbone,
+                              run.key.variant or f"h{(run.config_hash or '?')[:8]}")
+        if run.key in out:
+            result.notes.append(f"two finished runs for {run.key}: kept {out[run.key].path}, ignored {run.path}")
+            continue
+        out[run.key] = run
+    return out
 
 
 def collect(sweep_dir: str | Path, tables: Optional[Sequence[int]] = None, suite: Optional[str] = None) -> list[TableRuns]:

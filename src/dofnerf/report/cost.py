@@ -57,7 +57,7 @@ def cost_rows(tables: Sequence[TableRuns]) -> list[dict[str, Any]]:
             if key.row != ROW_BASELINE:
                 continue
             dof = next((r for k, r in runs.runs.items() if k.scene == key.scene and k.backbone == key.backbone
-                        and k.row == "both"), None)
+                        and k.row == "both" and k.variant == key.variant), None)
             if dof is None or base.metrics is None or dof.metrics is None:
                 continue
             b, d = base.metrics, dof.metrics

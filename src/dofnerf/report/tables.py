@@ -96,6 +96,7 @@ class TableRow:
     rerun: Optional[str] = None
     bold_ours: set = field(default_factory=set)
     bold_paper: set = field(default_factory=set)
+    variant: str = ""                 # the keys that tell this cell from others of its scene, row, backbone
 
     def diff(self, metric: str) -> Optional[float]:
         a, b = self.ours.get(metric), self.paper.get(metric)
@@ -111,6 +112,7 @@ class Table:
     problems: list[tuple[Optional[CellKey], str, str]]
     notes: list[str]
     launch_command: Optional[str]
+    varying_keys: list[str] = field(default_factory=list)
 
 
 def _finite(value: Any) -> Optional[float]:
@@ -143,17 +145,19 @@ def build_table(runs: TableRuns, reference: dict) -> Table:
     rows: list[TableRow] = []
     for scene in scenes:
         scene_keys = sorted((k for k in keys if k.scene == scene),
-                            key=lambda k: (order.index(k.row) if k.row in order else len(order), k.backbone, k.row))
+                            key=lambda k: (k.variant, order.index(k.row) if k.row in order else len(order),
+                                           k.backbone, k.row))
         block = []
         for key in scene_keys:
             paper_scene = scene if suite != "bench" else scene_map.get(scene)
             ref = reference.get((table, paper_scene, key.backbone, key.row)) if paper_scene else None
             run = runs.runs.get(key)
             ours: dict[str, Optional[float]] = {m: None for m in METRICS}
+            label = BACKBONE_LABELS.get(key.backbone, key.backbone) if key.row == ROW_BASELINE else "ours"
             row = TableRow(scene=scene, paper_scene=paper_scene, row=key.row, backbone=key.backbone,
-                           label=BACKBONE_LABELS.get(key.backbone, key.backbone) if key.row == ROW_BASELINE else "ours",
+                           label=label + (f" [{key.variant}]" if key.variant else ""),
                            ours=ours, paper=dict(ref) if ref else {m: None for m in METRICS},
-                           status="missing", rerun=commands.get(key))
+                           status="missing", rerun=commands.get(key), variant=key.variant)
             if run is not None and run.metrics is not None:
                 metrics = run.metrics.get("metrics", {})
                 row.ours = {m: _finite(metrics.get(m)) for m in METRICS}
@@ -166,8 +170,11 @@ def build_table(runs: TableRuns, reference: dict) -> Table:
             _mark_best(block, metric, "ours", "bold_ours")
             _mark_best(block, metric, "paper", "bold_paper")
         rows.extend(block)
+    from dofnerf.report.collect import summarise_keys
+
     return Table(table=table, suite=suite, rows=rows, show_diff=suite != "bench", problems=list(runs.problems),
-                 notes=list(runs.notes), launch_command=runs.launch_command)
+                 notes=list(runs.notes), launch_command=runs.launch_command,
+                 varying_keys=summarise_keys(runs.varying_keys))
 
 
 def _mark_best(block: Sequence[TableRow], metric: str, side: str, flag: str) -> None:
@@ -259,6 +266,8 @@ def render_markdown(table: Table) -> str:
         cells += _metric_cells(row, table, lambda text: f"**{text}**")
         lines.append("| " + " | ".join(cells) + " |")
     lines.append("")
+    if table.varying_keys:
+        lines += [f"Keys that vary between cells: {', '.join(table.varying_keys)}.", ""]
     gains = gain_summary(table)
     if gains:
         lines += gains + [""]
@@ -276,9 +285,13 @@ def render_markdown(table: Table) -> str:
 def gain_summary(table: Table) -> list[str]:
     """Mean over scenes of (row - baseline) per metric, ours and the paper's, for each non-baseline row."""
     out = []
-    rows_by_scene: dict[str, dict[str, TableRow]] = {}
+    rows_by_scene: dict[tuple[str, str], dict[str, TableRow]] = {}
     for row in table.rows:
-        rows_by_scene.setdefault(row.scene, {})[row.row] = row
+        rows_by_scene.setdefault((row.scene, row.variant), {})[row.row] = row
+    for (scene, variant), block in rows_by_scene.items():
+        # a variant without its own baseline compares with the scene's plain baseline
+        if ROW_BASELINE not in block and ROW_BASELINE in rows_by_scene.get((scene, ""), {}):
+            block[ROW_BASELINE] = rows_by_scene[(scene, "")][ROW_BASELINE]
     for model in ROW_ORDER.get(table.table, ("baseline", "both"))[1:]:
         parts = []
         for metric in METRICS:
@@ -296,12 +309,13 @@ def gain_summary(table: Table) -> list[str]:
 
 
 def row_label(key: CellKey) -> str:
-    """Human name of a cell: ``room / NeRF``, ``room / ours (aperture only)``."""
+    """Human name of a cell: ``room / NeRF``, ``room / ours (aperture only)``, ``room / ours [train.lr=0.001]``."""
+    variant = f" [{key.variant}]" if key.variant else ""
     if key.row == ROW_BASELINE:
-        return f"{key.scene} / {BACKBONE_LABELS.get(key.backbone, key.backbone)}"
+        return f"{key.scene} / {BACKBONE_LABELS.get(key.backbone, key.backbone)}{variant}"
     detail = {"both": "", "aperture_only": " (aperture only)", "focus_only": " (focus only)"}.get(key.row, f" ({key.row})")
     backbone = "" if key.backbone == "nerf" else f", {key.backbone} backbone"
-    return f"{key.scene} / ours{detail}{backbone}"
+    return f"{key.scene} / ours{detail}{backbone}{variant}"
 
 
 def render_problems(table: Table) -> list[str]:
@@ -359,7 +373,7 @@ def render_latex(table: Table) -> str:
     return "\n".join(lines)
 
 
-CSV_COLUMNS = ["table", "suite", "scene", "paper_scene", "model", "backbone", "row", "learn_aperture", "learn_focus",
+CSV_COLUMNS = ["table", "suite", "scene", "paper_scene", "model", "backbone", "row", "variant", "learn_aperture", "learn_focus",
                "status", "psnr", "ssim", "lpips", "paper_psnr", "paper_ssim", "paper_lpips", "diff_psnr", "diff_ssim",
                "diff_lpips", "lpips_note", "steps", "run_dir", "rerun"]
 
@@ -373,7 +387,7 @@ def render_csv(table: Table) -> str:
         flags = ROW_FLAGS.get(row.row) if row.row != ROW_BASELINE else None
         record: dict[str, Any] = {
             "table": table.table, "suite": table.suite or "", "scene": row.scene, "paper_scene": row.paper_scene or "",
-            "model": row.label, "backbone": row.backbone, "row": row.row,
+            "model": row.label, "backbone": row.backbone, "row": row.row, "variant": row.variant,
             "learn_aperture": "" if flags is None else int(flags[0]), "learn_focus": "" if flags is None else int(flags[1]),
             "status": row.status, "lpips_note": row.lpips_note or "", "steps": row.steps if row.steps is not None else "",
             "run_dir": row.run_dir or "", "rerun": row.rerun or "",
