@@ -95,7 +95,7 @@ def plain_config(cfg: DictConfig, *, skip: Sequence[str] = ("hydra",)) -> dict:
 
 #: Keys that do not change what a run trains, left out of :func:`config_hash`: Hydra's own node, where
 #: runs go, resume / overwrite flags, torch threads, the sweep's bookkeeping (``report``, ``reuse_from``),
-#: where training stops in this session, and the console progress bar. Dotted keys name nested entries.
+#: where this launch stops training, and the console progress bar. Dotted keys name nested entries.
 HASH_EXCLUDED_KEYS = ("hydra", "output_root", "run_name", "resume", "force", "threads", "report", "reuse_from")
 HASH_EXCLUDED_NESTED = ("train.stop_at_step", "trainer.enable_progress_bar")
 #: Hex digits of the config hash that a run folder's name carries (metrics.json keeps all 16).
