@@ -27,7 +27,7 @@ tables: $(STAMP)
 	$(PY) -m dofnerf.cli.tables
 
 bench: $(STAMP)
-	$(PY) -m dofnerf.bench.scatter
+	$(PY) -m benchmarks.scatter
 
 clean-venv:
 	rm -rf $(VENV)

@@ -14,6 +14,7 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable, Iterator
 
+import imageio.v3 as iio
 import numpy as np
 
 from dofnerf.errors import DataError
@@ -85,16 +86,12 @@ def write_png(target: str | os.PathLike, image: np.ndarray) -> Path:
 
     PNG metadata carries no timestamp, so the same pixels give byte-identical files.
     """
-    import imageio.v3 as iio
-
     array = image if np.asarray(image).dtype == np.uint8 else to_uint8(image)
     return atomic_write(target, lambda p: iio.imwrite(p, array, extension=".png"))
 
 
 def read_image(path: str | os.PathLike) -> np.ndarray:
     """Read an image file as float32 (H, W, 3) in [0, 1]; raise DataError naming the file if unreadable."""
-    import imageio.v3 as iio
-
     path = Path(path)
     try:
         array = np.asarray(iio.imread(path))

@@ -18,8 +18,14 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata as md
+import importlib.resources as resources
 import importlib.util
 from dataclasses import dataclass
+
+import yaml
+from hydra.core.config_search_path import ConfigSearchPath
+from hydra.core.plugins import Plugins
+from hydra.plugins.search_path_plugin import SearchPathPlugin
 
 ENTRY_POINT_GROUP = "dofnerf.plugins"
 
@@ -66,10 +72,6 @@ def register_search_path_plugin() -> None:
     global _REGISTERED
     if _REGISTERED:
         return
-    from hydra.core.config_search_path import ConfigSearchPath
-    from hydra.core.plugins import Plugins
-    from hydra.plugins.search_path_plugin import SearchPathPlugin
-
     class DofnerfPluginSearchPath(SearchPathPlugin):
         def manipulate_search_path(self, search_path: ConfigSearchPath) -> None:
             for entry in config_search_path():
@@ -86,10 +88,6 @@ def check_plugin(info: PluginInfo) -> tuple[bool, str]:
         pkg = importlib.import_module(info.config_package)
     except Exception as exc:  # noqa: BLE001 - report any import failure
         return False, f"cannot import config package {info.config_package}: {type(exc).__name__}: {exc}"
-    import importlib.resources as resources
-
-    import yaml
-
     targets = []
     try:
         folder = resources.files(pkg) / "backbone"

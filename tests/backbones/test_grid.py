@@ -13,7 +13,7 @@ from torch import Tensor
 import yaml
 
 from dofnerf.api import Rays, RenderOutput, SceneInfo
-from dofnerf.backbones.grid import fitcheck
+import dofnerf.backbones.grid as grid_package
 from dofnerf.backbones.grid.field import (
     TriPlaneField,
     is_dyadic_resolution,
@@ -34,33 +34,9 @@ from dofnerf.backbones.grid.proposal import (
 )
 from dofnerf.errors import ConfigError
 
+from tests.backbones import TINY, scene_info
+
 BBOX = torch.tensor([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
-
-TINY = dict(
-    resolutions=[9, 17],
-    base_resolution=5,
-    upsample_steps=[5, 10],
-    density_features=4,
-    appearance_features=4,
-    density_hidden=8,
-    hidden=16,
-    dir_freqs=1,
-    num_coarse_samples=16,
-    num_samples=8,
-    level_sample_fractions=[],  # the final counts at every level (test_level_sample_fractions)
-    sampler="proposal",  # the tests of the proposal path; sampler="field" where they say so
-    proposal_resolution=9,
-    proposal_features=4,
-    proposal_hidden=8,
-    occupancy_resolution=8,
-    occupancy_update_every=4,
-    occupancy_warmup_steps=1000,
-)
-
-
-def scene_info(num_images: int = 4) -> SceneInfo:
-    return SceneInfo(ndc=True, near=0.0, far=1.0, ndc_near=1.0,
-                     scene_bbox=((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)), num_images=num_images)
 
 
 def tiny(**overrides) -> GridBackbone:
@@ -548,7 +524,7 @@ def test_config_errors_name_the_key(key, value):
 
 
 def test_conf_matches_constructor():
-    conf = Path(fitcheck.__file__).parent / "conf" / "backbone" / "grid.yaml"
+    conf = Path(grid_package.__file__).parent / "conf" / "backbone" / "grid.yaml"
     cfg = yaml.safe_load(conf.read_text())
     assert cfg.pop("_target_") == "dofnerf.backbones.grid.model.GridBackbone"
     model = GridBackbone(scene_info=scene_info(), **cfg)
@@ -566,6 +542,8 @@ def test_conf_matches_constructor():
 
 
 def test_tiny_grid_overfits_a_few_rays_in_400_steps():
+    from benchmarks import fitcheck
+
     """Speed is measured by the benchmarks (docs/benchmarks.md), not asserted here."""
     torch.manual_seed(0)
     scene = fitcheck.make_scene(height=12, width=16, grid=1)
@@ -582,49 +560,6 @@ def test_tiny_grid_overfits_a_few_rays_in_400_steps():
         opt.step()
     rendered = model(scene.rays, training=False).rgb
     assert fitcheck.psnr(rendered, scene.rgb) > 25.0
-
-
-def test_fitcheck_scene_is_consistent():
-    scene = fitcheck.make_scene(height=6, width=8, grid=2)
-    assert scene.rgb.shape == (4 * 48, 3) and len(scene.rays) == 4 * 48
-    assert scene.rays.ndc and torch.isfinite(scene.rays.directions).all()
-    assert math.isfinite(fitcheck.psnr(scene.rgb, scene.rgb * 0.5))
-
-
-def test_fitcheck_fits_a_built_in_scene_and_scores_every_test_view():
-    scene = fitcheck.builtin_scene("cards")
-    assert scene.height == 96 and scene.width == 128 and scene.num_views == 24
-    assert len(scene.rays) == scene.rgb.shape[0] == 24 * 96 * 128
-    assert len(scene.held_out()) == 3 and scene.held_out()[0] == scene.test_view
-    torch.manual_seed(0)
-    model = GridBackbone(scene_info=scene_info(scene.num_views), **TINY)
-    history = fitcheck.fit(model, scene, steps=4, batch=64, eval_every=4, log=lambda _: None, lr_decay=0.1)
-    assert [h["step"] for h in history] == [0, 4] and all(math.isfinite(h["psnr"]) for h in history)
-    assert fitcheck._value("field") == "field" and fitcheck._value("[33, 65]") == [33, 65]
-
-
-def test_fitcheck_round_robin_variants_train_as_they_would_alone():
-    """fit_variants steps several models in turn; each must get the batches and random draws of a plain
-    fit of it (own generator, own global RNG state), so only the timing differs."""
-    scene = fitcheck.make_scene(height=12, width=16, grid=2)
-
-    def model(**extra):
-        torch.manual_seed(0)
-        return GridBackbone(scene_info=scene_info(scene.num_views), **{**TINY, "occupancy_warmup_steps": 2,
-                                                                      **extra})
-
-    fast = {"steps": 6, "batch": 32, "eval_every": 3, "lr_scale": 20.0, "log": lambda _: None}
-    alone = fitcheck.fit(model(), scene, **fast)
-    together = fitcheck.fit_variants({"a": model(), "b": model(num_samples=4)}, scene, **fast)
-    assert [h["psnr"] for h in together["a"]] == [h["psnr"] for h in alone]
-    assert [h["psnr"] for h in together["b"]] != [h["psnr"] for h in alone]
-    # with parameter averages the evaluation reads them (a different, still finite PSNR)
-    averaged = fitcheck.fit(model(), scene, ema_decay=0.9, **fast)
-    assert averaged[-1]["psnr"] != alone[-1]["psnr"] and math.isfinite(averaged[-1]["psnr"])
-    assert fitcheck.parse_variant("x:num_samples=16,resolutions=[17;65]") == (
-        "x", {"num_samples": 16, "resolutions": [17, 65]})
-    with pytest.raises(SystemExit, match="KEY=VALUE"):
-        fitcheck.parse_variant("x:num_samples")
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
@@ -654,7 +589,7 @@ def test_grid_passes_the_backbone_contract(sampler):
 
 def test_grid_trains_through_both_phases_with_the_dof_plug_in(tmp_path):
     from dofnerf.config import compose
-    from dofnerf.lit.run import train_run
+    from dofnerf.runs.run import train_run
     from tests.integration.conftest import smoke_overrides
 
     metrics = train_run(compose(smoke_overrides(tmp_path, "backbone=grid")))

@@ -9,13 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from dofnerf.data.llff import (
-    average_pose,
-    lens_truth_working,
-    load_scene,
-    split_ids,
-    training_kind,
-)
+from dofnerf.data.layout import training_kind
+from dofnerf.data.llff import average_pose, lens_truth_working, load_scene, split_ids
 from dofnerf.data.llff_format import encode_poses_bounds
 from dofnerf.data.samplers import project_points
 from dofnerf.errors import DataError

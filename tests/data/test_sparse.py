@@ -4,9 +4,11 @@ import numpy as np
 import pytest
 import torch
 
+from dofnerf.cli.sparse import main as sparse_cli
 from dofnerf.data import sparse
 from dofnerf.data.from_config import load_scene_from_config
-from dofnerf.data.llff import SPARSE_POINTS_FILE, load_scene, read_sparse_points
+from dofnerf.data.layout import SPARSE_POINTS_FILE
+from dofnerf.data.llff import load_scene, read_sparse_points
 from dofnerf.data.samplers import SparseDepthSampler, sparse_depth_targets
 from dofnerf.errors import ConfigError, DataError
 from dofnerf.testing.scene import CARD_DEPTH, CARD_HALF_SIZE, WALL_DEPTH, write_plane_scene
@@ -174,9 +176,9 @@ def test_missing_depth_folder_and_cli(tmp_path, capsys):
     folder = write_plane_scene(tmp_path / "nodepth", num_views=4, depth=False)
     with pytest.raises(DataError, match="depth: folder not found"):
         sparse.sparse_points_from_depth(folder)
-    assert sparse.main([str(folder)]) == 2
+    assert sparse_cli([str(folder)]) == 2
     assert "error:" in capsys.readouterr().err
     folder = write_plane_scene(tmp_path / "withdepth", num_views=4)
-    assert sparse.main([str(folder), "--count", "40", "--holdout", "2"]) == 0
+    assert sparse_cli([str(folder), "--count", "40", "--holdout", "2"]) == 0
     with np.load(folder / SPARSE_POINTS_FILE) as f:
         assert f["xyz"].shape == (40, 3) and set(f.files) == {"xyz", "error", "vis_point", "vis_image"}

@@ -6,14 +6,9 @@ import pytest
 import torch
 
 from dofnerf.dof.init import MIN_DISPARITY_RANGE, candidate_grid, grid_search_lens, pair_max_radius
-from dofnerf.dof.lens import (
-    LEGACY_MIN_T_NDC,
-    SOFTPLUS_INVERSE_MIN,
-    LensParams,
-    inverse_softplus,
-    legacy_disparity,
-)
+from dofnerf.dof.lens import SOFTPLUS_INVERSE_MIN, LensParams, inverse_softplus
 from dofnerf.dof.schedule import JOINT, PRETRAIN, field_base_lr, joint_step, lr_at, phase_at
+from dofnerf.dof.units import LEGACY_MIN_T_NDC, legacy_disparity
 
 
 def test_inverse_softplus_round_trip_and_zero_guard():

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from dofnerf.config import compose
-from dofnerf.lit.run import train_run
+from dofnerf.runs.run import train_run
 
 from .conftest import smoke_overrides
 
@@ -229,8 +229,8 @@ def test_run_config_without_aperture_param_loads_as_softplus(tmp_path):
     a run must read its raw_K as softplus, not as the new default's log."""
     from dofnerf.config import plain_config
     from dofnerf.data.from_config import load_scene_from_config
-    from dofnerf.lit.module import DofNerfModule
-    from dofnerf.lit.run import scene_info_for
+    from dofnerf.data.scene import scene_info_for
+    from dofnerf.train.module import DofNerfModule
 
     cfg = compose(smoke_overrides(tmp_path))
     plain = plain_config(cfg, skip=("hydra", "run_name"))
@@ -247,8 +247,9 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
     Adam runs fused on CPU."""
     from dofnerf.config import plain_config
     from dofnerf.data.from_config import load_scene_from_config
-    from dofnerf.lit.module import FRAMEWORK_ADAM, DofNerfModule
-    from dofnerf.lit.run import scene_info_for
+    from dofnerf.data.scene import scene_info_for
+    from dofnerf.train.module import DofNerfModule
+    from dofnerf.train.optim import FRAMEWORK_ADAM
 
     def groups(*overrides):
         cfg = compose(smoke_overrides(tmp_path, *overrides))
@@ -273,9 +274,9 @@ def test_grid_run_evaluates_and_saves_the_averages(tmp_path):
     """A grid smoke run with train.ema_decay: the checkpoint keeps raw parameters and their averages, a
     loaded run evaluates the averages, and they are what the run's final PSNR was measured on; the
     upsampling steps restart the averages (GridBackbone.on_train_step returns True there)."""
-    from dofnerf.lit.evaluate import evaluate_views
-    from dofnerf.lit.load import load_run
-    from dofnerf.lit.run import train_run
+    from dofnerf.runs.evaluate import evaluate_views
+    from dofnerf.runs.load import load_run
+    from dofnerf.runs.run import train_run
 
     cfg = compose(smoke_overrides(tmp_path, "backbone=grid", "method=nerf", "train.ema_decay=0.9"))
     metrics = train_run(cfg)

@@ -22,7 +22,7 @@ from omegaconf import OmegaConf
 
 from dofnerf.config import compose, validate_train_config
 from dofnerf.errors import USER_ERROR_EXIT_CODE, ConfigError
-from dofnerf.lit.run import train_run
+from dofnerf.runs.run import train_run
 
 from tests.integration.conftest import smoke_overrides
 

@@ -16,7 +16,8 @@ import torch
 
 from dofnerf.config import compose, config_differences, config_hash, run_name_suffix
 from dofnerf.errors import DofnerfError
-from dofnerf.lit.run import RUN_CONFIG_FILE, check_checkpoint, resolve_run_dir, run_identity, train_run
+from dofnerf.runs.folder import RUN_CONFIG_FILE, check_checkpoint, resolve_run_dir, run_identity
+from dofnerf.runs.run import train_run
 
 BASE = ("profile=smoke", "trainer.enable_progress_bar=false", "threads=1")
 

@@ -17,8 +17,8 @@ import torch
 
 from dofnerf.config import compose
 from dofnerf.io import atomic_write_bytes
-from dofnerf.lit.module import NonFiniteError, first_nonfinite
-from dofnerf.lit.run import train_run
+from dofnerf.runs.run import train_run
+from dofnerf.train.watchdog import NonFiniteError, first_nonfinite
 
 from tests.integration.conftest import smoke_overrides
 

@@ -22,7 +22,8 @@ from dofnerf.api import Rays, SceneInfo
 from dofnerf.backbones.nerf.model import NeRFBackbone
 from dofnerf.data.rays import grid_pixels, make_rays
 from dofnerf.dof.head import ScatterHead
-from dofnerf.dof.lens import LEGACY_DISPARITY_DIVISOR, LEGACY_MIN_T_NDC, LensParams
+from dofnerf.dof.lens import LensParams
+from dofnerf.dof.units import LEGACY_DISPARITY_DIVISOR, LEGACY_MIN_T_NDC
 from dofnerf.ops.scatter import MAX_DEFOCUS_RADIUS, ROOT_MIN_RADIANCE, zero_radius_leak
 
 P = 8  # patch side (pixels)

@@ -17,7 +17,7 @@ from pathlib import Path
 import pytest
 
 from dofnerf.config import compose
-from dofnerf.lit.run import train_run
+from dofnerf.runs.run import train_run
 
 from tests.integration.conftest import smoke_overrides
 

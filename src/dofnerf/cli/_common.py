@@ -8,6 +8,7 @@ from typing import Callable, TypeVar
 
 import dofnerf.config  # noqa: F401 - registers the run-folder resolver before Hydra composes (also in launcher workers)
 from dofnerf.errors import USER_ERROR_EXIT_CODE, DofnerfError
+from dofnerf.plugins import register_search_path_plugin
 
 F = TypeVar("F", bound=Callable)
 
@@ -31,6 +32,4 @@ def user_errors_exit(func: F) -> F:
 
 def prepare_hydra() -> None:
     """Register the plugin search path before Hydra composes anything."""
-    from dofnerf.plugins import register_search_path_plugin
-
     register_search_path_plugin()

@@ -11,6 +11,7 @@ import argparse
 import sys
 from typing import Optional, Sequence
 
+from dofnerf.data.colmap import run_colmap
 from dofnerf.errors import USER_ERROR_EXIT_CODE, DofnerfError
 
 KEYS = {
@@ -55,8 +56,6 @@ def main(argv: Optional[Sequence[str]] = None) -> int:
     argv = sys.argv[1:] if argv is None else argv
     try:
         kwargs = parse(argv)
-        from dofnerf.data.colmap import run_colmap
-
         images, out = kwargs.pop("images"), kwargs.pop("out")
         run_colmap(images, out, progress=lambda m: print(m, file=sys.stderr, flush=True), **kwargs)
     except DofnerfError as exc:

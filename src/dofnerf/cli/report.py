@@ -19,6 +19,7 @@ from typing import Optional, Sequence
 
 from dofnerf.cli._common import user_errors_exit
 from dofnerf.errors import ConfigError
+from dofnerf.report.build import build_report
 
 KEYS = ("sweep_dir", "out", "tables", "suite", "reference")
 
@@ -47,8 +48,6 @@ def parse_args(argv: Sequence[str]) -> dict:
 
 @user_errors_exit
 def run(argv: Optional[Sequence[str]] = None) -> int:
-    from dofnerf.report.build import build_report
-
     args = parse_args(list(sys.argv[1:] if argv is None else argv))
     result = build_report(args["sweep_dir"], args.get("out"), tables=args.get("tables"), suite=args.get("suite"),
                           reference=args.get("reference"))

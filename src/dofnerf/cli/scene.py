@@ -16,28 +16,25 @@ import hydra
 from omegaconf import DictConfig
 
 from dofnerf.cli._common import user_errors_exit
+from dofnerf.data.scenes.catalog import list_scenes
+from dofnerf.data.scenes.generate import generate_scene
+from dofnerf.data.scenes.synthetic import synthesize_dof
 from dofnerf.errors import ConfigError
 
 
 def run(cfg: DictConfig) -> None:
     """Carry out one invocation (see the module docstring)."""
-    from dofnerf.data.scenes.catalog import list_scenes
-
     if cfg.get("list"):
         for name, description in list_scenes():
             print(f"{name:<11} {description}")
         return
     if cfg.get("synthesize"):
-        from dofnerf.data.scenes.synthetic import synthesize_dof
-
         entries = synthesize_dof(str(cfg.synthesize), blur_parameter=float(cfg.blur_parameter), gamma=float(cfg.gamma),
                                  factor=cfg.factor, overwrite=bool(cfg.overwrite), write_truth=True)
         print(f"wrote {len(entries)} shallow-DoF images into {cfg.synthesize}/images/{{f4_bak,f4_obj}}")
         return
     if cfg.get("out") in (None, ""):
         raise ConfigError("out is not set: give the folder to write the scene to (out=/path/to/folder)")
-    from dofnerf.data.scenes.generate import generate_scene
-
     start = time.perf_counter()
     out = generate_scene(
         str(cfg.name), str(cfg.out), width=cfg.width, height=cfg.height, num_views=cfg.views, seed=cfg.seed,

@@ -22,9 +22,12 @@ from pathlib import Path
 from typing import Optional, Sequence
 
 from dofnerf.cli._common import user_errors_exit
+from dofnerf.cli.report import run as report
 from dofnerf.errors import ConfigError
+from dofnerf.plugins import discover_plugins
+from dofnerf.report.reference import TABLES
 
-TABLES = (2, 3, 4, 5, 6)
+#: Tables whose backbone is a plugin: table -> the plugin's name (skipped with a notice without it).
 NEEDS_PLUGIN = {4: "dsnerf"}
 
 
@@ -54,8 +57,6 @@ def _split(argv: Sequence[str]) -> tuple[list[int], list[str], str]:
 
 
 def _installed_backbones() -> set[str]:
-    from dofnerf.plugins import discover_plugins
-
     return {p.name for p in discover_plugins()}
 
 
@@ -86,8 +87,6 @@ def run(argv: Optional[Sequence[str]] = None) -> int:
               f"(total {_fmt_seconds(time.perf_counter() - started)})", flush=True)
         if code != 0:
             failed.append(table)
-    from dofnerf.cli.report import run as report
-
     sweep_dir = Path(output_root) / "sweeps" / "bench"
     sweep_dir.mkdir(parents=True, exist_ok=True)
     print(f"report: dofnerf-report sweep_dir={sweep_dir}", flush=True)

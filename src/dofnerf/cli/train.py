@@ -12,17 +12,19 @@ from __future__ import annotations
 import sys
 
 import hydra
+from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from dofnerf.cli._common import prepare_hydra, user_errors_exit
+from dofnerf.errors import DofnerfError
+from dofnerf.runs.folder import mark_failed
+from dofnerf.runs.run import train_run
 
 
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
 @user_errors_exit
 def _app(cfg: DictConfig) -> None:
-    from dofnerf.errors import DofnerfError
-    from dofnerf.lit.run import mark_failed, train_run
-
     try:
         metrics = train_run(cfg)
     except DofnerfError as exc:
@@ -44,11 +46,8 @@ def _app(cfg: DictConfig) -> None:
 
 def _is_multirun() -> bool:
     try:
-        from hydra.core.hydra_config import HydraConfig
-        from hydra.types import RunMode
-
         return HydraConfig.get().mode == RunMode.MULTIRUN
-    except Exception:  # noqa: BLE001
+    except ValueError:  # HydraConfig not set: not run by Hydra
         return False
 
 

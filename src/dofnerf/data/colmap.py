@@ -24,6 +24,7 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from dofnerf.data.layout import IMAGES_FOLDER, KIND_ALL_IN_FOCUS, POSES_BOUNDS_FILE, SPARSE_POINTS_FILE
 from dofnerf.data.llff_format import encode_poses_bounds
 from dofnerf.errors import DataError
 from dofnerf.io import atomic_path, list_images, read_image
@@ -58,10 +59,11 @@ class SfmResult:
 THIN_BOUNDS_REL = 1e-3
 THIN_BOUNDS_ABS = 1e-9
 
+
 def resolve_image_folder(images: str | os.PathLike) -> Path:
     """The folder of images to reconstruct: ``images`` itself, or its all-in-focus ``f11`` folder."""
     images = Path(images)
-    for candidate in (images / "f11", images / "images" / "f11", images):
+    for candidate in (images / KIND_ALL_IN_FOCUS, images / IMAGES_FOLDER / KIND_ALL_IN_FOCUS, images):
         if candidate.is_dir() and list_images(candidate):
             return candidate
     if not images.is_dir():
@@ -157,7 +159,7 @@ def run_colmap(
     Raises:
         DataError with what to try: too few images, no model, unregistered images.
     """
-    import pycolmap
+    import pycolmap  # imported when a reconstruction runs: its native library loads in seconds
 
     start = time.perf_counter()
     if matcher not in MATCHERS:
@@ -251,17 +253,17 @@ def run_colmap(
     focal_px = float(camera.mean_focal_length())
     c2w = colmap_to_opengl_c2w(cam_from_world)
     array = encode_poses_bounds(c2w, int(camera.height), int(camera.width), focal_px, bounds)
-    poses_path, points_path = out / "poses_bounds.npy", out / "sparse_points.npz"
+    poses_path, points_path = out / POSES_BOUNDS_FILE, out / SPARSE_POINTS_FILE
     with atomic_path(poses_path) as tmp:
         with open(tmp, "wb") as handle:
             np.save(handle, array)
     with atomic_path(points_path) as tmp:
         with open(tmp, "wb") as handle:
             np.savez(handle, **sparse)
-    if copy_images and folder.resolve() != (out / "images").resolve() and not (out / "images").exists():
-        is_triplet = folder.name == "f11"
+    if copy_images and folder.resolve() != (out / IMAGES_FOLDER).resolve() and not (out / IMAGES_FOLDER).exists():
+        is_triplet = folder.name == KIND_ALL_IN_FOCUS
         if not is_triplet:
-            target = out / "images"
+            target = out / IMAGES_FOLDER
             target.mkdir()
             for path in files:
                 shutil.copy2(path, target / path.name)

@@ -5,7 +5,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
+from dofnerf.data.llff import load_scene
 from dofnerf.data.scene import SceneData
+from dofnerf.data.scenes.generate import builtin_scene_path
+from dofnerf.data.sparse import DEFAULT_COUNT, attach_sparse_points
 from dofnerf.errors import ConfigError, DataError
 
 
@@ -13,8 +16,6 @@ def scene_folder(data: Mapping[str, Any]) -> Path:
     """The folder of the configured scene; built-in scenes are generated into the cache once."""
     kind = data.get("kind")
     if kind == "builtin":
-        from dofnerf.data.scenes.generate import builtin_scene_path
-
         return Path(
             builtin_scene_path(
                 str(data["scene"]),
@@ -45,9 +46,6 @@ def scene_folder(data: Mapping[str, Any]) -> Path:
 
 def load_scene_from_config(data: Mapping[str, Any]) -> SceneData:
     """Load the configured scene into working units (see :func:`dofnerf.data.llff.load_scene`)."""
-    from dofnerf.data.llff import load_scene
-    from dofnerf.data.sparse import DEFAULT_COUNT, attach_sparse_points
-
     folder = scene_folder(data)
     scene = load_scene(
         folder,

@@ -46,21 +46,23 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from dofnerf.data.layout import (
+    DEPTH_FOLDER,
+    KIND_ALL_IN_FOCUS,
+    KINDS,
+    LAYOUTS,
+    LENS_TRUTH_FILE,
+    POSES_BOUNDS_FILE,
+    SPARSE_POINTS_FILE,
+    TRAIN_MIXES,
+    image_folder_name,
+    training_kind,
+)
 from dofnerf.data.llff_format import POSES_BOUNDS_COLUMNS, decode_poses_bounds
 from dofnerf.data.scene import LensTruth, SceneData
+from dofnerf.dof.units import K_from_dataset, disparity_from_dataset
 from dofnerf.errors import DataError
 from dofnerf.io import list_images, read_image, write_png
-
-KINDS = ("f11", "f4_obj", "f4_bak")
-"""Capture kinds of the DoF-NeRF triplet layout (all-in-focus, foreground-, background-focused)."""
-
-TRAIN_MIXES = ("alternate", "f4_obj", "f4_bak", "f11")
-LAYOUTS = ("triplet", "llff")
-
-POSES_BOUNDS_FILE = "poses_bounds.npy"
-LENS_TRUTH_FILE = "lens_truth.json"
-DEPTH_FOLDER = "depth"
-SPARSE_POINTS_FILE = "sparse_points.npz"
 
 NDC_NEAR_WORKING = 1.0
 """NDC near plane in working units after the LLFF rescaling (content starts at 1 / bd_factor > 1)."""
@@ -213,13 +215,6 @@ def split_ids(num_images: int, holdout: int) -> tuple[np.ndarray, np.ndarray]:
     return train, test
 
 
-def training_kind(index: int, train_mix: str) -> str:
-    """The capture kind a training view of global ``index`` trains on."""
-    if train_mix == "alternate":
-        return "f4_bak" if index % 2 == 1 else "f4_obj"
-    return train_mix
-
-
 # --------------------------------------------------------------------------------------------------
 # images, resizing and the resize cache
 
@@ -318,7 +313,7 @@ def resolve_image_root(root: Path, factor: int, subfolders: Sequence[str]) -> Pa
     When that folder does not exist it is made by area-resizing ``images/``: next to the data if the
     data folder is writable, otherwise in the cache (reused by later loads).
     """
-    name = "images" if factor == 1 else f"images_{factor}"
+    name = image_folder_name(factor)
     direct = root / name
     if direct.is_dir() or factor == 1:
         return direct
@@ -463,8 +458,10 @@ def lens_truth_working(scene: SceneData) -> Optional[list[dict[str, Optional[flo
         out.append(
             {
                 "kind": truth.kind,
-                "K_px_per_disparity": None if truth.K_px_per_disparity is None else truth.K_px_per_disparity * scene.scale,
-                "focus_disparity": None if truth.focus_disparity is None else truth.focus_disparity / scene.scale,
+                "K_px_per_disparity": (None if truth.K_px_per_disparity is None
+                                       else K_from_dataset(truth.K_px_per_disparity, scene.scale)),
+                "focus_disparity": (None if truth.focus_disparity is None
+                                    else disparity_from_dataset(truth.focus_disparity, scene.scale)),
             }
         )
     return out
@@ -485,7 +482,7 @@ def load_scene(
     ndc: bool = True,
     recenter: bool = True,
     name: Optional[str] = None,
-    llff_kind: str = "f11",
+    llff_kind: str = KIND_ALL_IN_FOCUS,
     aif_folder: Optional[str | os.PathLike] = None,
 ) -> SceneData:
     """Load a scene folder into working units.
@@ -547,7 +544,7 @@ def load_scene(
         shapes = {kind: tuple(stack.shape[1:3]) for kind, stack in per_kind.items()}
         if len(set(shapes.values())) != 1:
             raise DataError(f"{image_root}: triplet folders have different resolutions {shapes}; expected one resolution")
-        count_folder, count = image_root / "f11", counts["f11"]
+        count_folder, count = image_root / KIND_ALL_IN_FOCUS, counts[KIND_ALL_IN_FOCUS]
     else:
         stack, paths = load_image_folder(image_root)
         per_kind[llff_kind] = stack
@@ -561,8 +558,8 @@ def load_scene(
                     f"{aif_path}: {aif_stack.shape[0]} images of {aif_stack.shape[2]}x{aif_stack.shape[1]}; expected "
                     f"{stack.shape[0]} of {stack.shape[2]}x{stack.shape[1]} like {image_root}"
                 )
-            per_kind["f11"] = aif_stack
-            files["f11"] = [str(p) for p in aif_paths]
+            per_kind[KIND_ALL_IN_FOCUS] = aif_stack
+            files[KIND_ALL_IN_FOCUS] = [str(p) for p in aif_paths]
     if count != n:
         raise DataError(
             f"{root / POSES_BOUNDS_FILE}: {n} rows but {count} images in {count_folder}; expected one row per image"
@@ -593,12 +590,12 @@ def load_scene(
     kinds: list[str] = []
     for i in range(n):
         if layout == "triplet":
-            kind = "f11" if i in test_set else training_kind(i, train_mix)
+            kind = KIND_ALL_IN_FOCUS if i in test_set else training_kind(i, train_mix)
         else:
-            kind = "f11" if (i in test_set and "f11" in per_kind) else llff_kind
+            kind = KIND_ALL_IN_FOCUS if (i in test_set and KIND_ALL_IN_FOCUS in per_kind) else llff_kind
         images[i] = per_kind[kind][i]
         kinds.append(kind)
-    aif_images = per_kind.get("f11")
+    aif_images = per_kind.get(KIND_ALL_IN_FOCUS)
 
     extras: dict = {
         "files": files,

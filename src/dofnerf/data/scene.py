@@ -16,6 +16,8 @@ from typing import Optional
 import torch
 from torch import Tensor
 
+from dofnerf.api import SceneInfo
+
 
 @dataclass
 class LensTruth:
@@ -89,3 +91,21 @@ class SceneData:
         return torch.tensor(
             [[self.focal_px, 0.0, self.width / 2.0], [0.0, self.focal_px, self.height / 2.0], [0, 0, 1.0]]
         )
+
+
+def scene_info_for(scene: SceneData) -> SceneInfo:
+    """The :class:`~dofnerf.api.SceneInfo` a backbone is built with: NDC bounds and box for an NDC
+    scene, else the scene's near / far and a box around the cameras that reaches ``far`` beyond them."""
+    if scene.ndc:
+        near, far = 0.0, 1.0
+        bbox = ((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0))
+    else:
+        near, far = float(scene.near), float(scene.far)
+        centres = scene.poses[:, :, 3]
+        lo = (centres.min(0).values - far).tolist()
+        hi = (centres.max(0).values + far).tolist()
+        bbox = (tuple(lo), tuple(hi))
+    return SceneInfo(
+        ndc=bool(scene.ndc), near=near, far=far, ndc_near=float(scene.ndc_near), scene_bbox=bbox,
+        num_images=scene.num_images,
+    )

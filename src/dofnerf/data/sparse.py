@@ -14,23 +14,23 @@ point ``(j + 0.5, i + 0.5)`` (this is how the built-in scene generator renders i
 ``dofnerf.data.scenes.thinlens.render_depth``), principal point at ``(W / 2, H / 2)``, camera-frame
 direction ``((x - W/2) / f, -(y - H/2) / f, -1)`` in OpenGL axes, as everywhere in dofnerf.
 
-Command line::
-
-    python -m dofnerf.data.sparse <scene_dir> --count 2000 [--seed 0] [--holdout 8] [--out FILE]
-
-writes ``<scene_dir>/sparse_points.npz`` (or ``--out``) atomically.
+Command line: ``python -m dofnerf.cli.sparse <scene_dir> --count 2000`` writes
+``<scene_dir>/sparse_points.npz`` (:mod:`dofnerf.cli.sparse`).
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
+import hashlib
 from pathlib import Path
 from typing import Optional, Sequence
 
 import numpy as np
 
-from dofnerf.errors import DataError
+from dofnerf.data.layout import DEPTH_FOLDER, POSES_BOUNDS_FILE, SPARSE_POINTS_FILE
+from dofnerf.data.llff import cache_root, normalize_scene, read_poses_bounds, read_sparse_points, split_ids
+from dofnerf.data.llff_format import decode_poses_bounds
+from dofnerf.errors import ConfigError, DataError
+from dofnerf.io import atomic_write
 
 GROUNDTRUTH_ERROR_PX = 0.5
 """Reprojection error written for ground-truth points (pixels). The points are exact, so any constant
@@ -181,9 +181,6 @@ def sparse_points_from_arrays(
 def read_scene_depth(scene_dir: str | Path) -> tuple[np.ndarray, np.ndarray, float]:
     """Poses (N, 3, 4) OpenGL, depth maps (N, h, w) and the focal length at the depth resolution, all in
     the dataset frame and units of ``scene_dir/poses_bounds.npy`` and ``scene_dir/depth/*.npy``."""
-    from dofnerf.data.llff import DEPTH_FOLDER, POSES_BOUNDS_FILE, read_poses_bounds
-    from dofnerf.data.llff_format import decode_poses_bounds
-
     scene_dir = Path(scene_dir)
     array = read_poses_bounds(scene_dir / POSES_BOUNDS_FILE)
     c2w, hwf, _ = decode_poses_bounds(array)
@@ -226,8 +223,6 @@ def sparse_points_from_depth(
 
 def write_sparse_points(path: str | Path, points: dict[str, np.ndarray]) -> Path:
     """Write ``points`` (see :func:`sparse_points_from_arrays`) as ``sparse_points.npz``, atomically."""
-    from dofnerf.io import atomic_write
-
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as handle:
             np.savez(
@@ -243,8 +238,6 @@ def write_sparse_points(path: str | Path, points: dict[str, np.ndarray]) -> Path
 
 def training_views(num_poses: int, holdout: int) -> list[int]:
     """The training views of a scene with ``holdout`` (as the loader splits them)."""
-    from dofnerf.data.llff import split_ids
-
     train, _ = split_ids(num_poses, holdout)
     return [int(i) for i in train]
 
@@ -278,19 +271,12 @@ def groundtruth_points_path(scene_dir: str | Path, *, builtin: bool, count: int,
     scene_dir = Path(scene_dir)
     if builtin:
         return scene_dir / name
-    import hashlib
-
-    from dofnerf.data.llff import cache_root
-
     key = hashlib.sha1(str(scene_dir.resolve()).encode()).hexdigest()[:16]
     return cache_root() / f"{scene_dir.name}-{key}" / name
 
 
 def working_transform(scene_dir: str | Path, *, bd_factor: Optional[float] = 0.75, recenter: bool = True) -> tuple[float, np.ndarray]:
     """(scale, (4, 4) transform) that :func:`dofnerf.data.llff.load_scene` applies to dataset points."""
-    from dofnerf.data.llff import POSES_BOUNDS_FILE, normalize_scene, read_poses_bounds
-    from dofnerf.data.llff_format import decode_poses_bounds
-
     c2w, _, bounds = decode_poses_bounds(read_poses_bounds(Path(scene_dir) / POSES_BOUNDS_FILE))
     _, _, scale, transform = normalize_scene(c2w, bounds, bd_factor, recenter)
     return float(scale), transform
@@ -305,9 +291,6 @@ def attach_sparse_points(scene, scene_dir: str | Path, source: Optional[str], *,
     sparse_points.npz, which load_scene already read (DataError when the file is missing).
     ``groundtruth``: the depth maps projected to points (:func:`ensure_groundtruth_points`), cached.
     """
-    from dofnerf.data.llff import SPARSE_POINTS_FILE, read_sparse_points
-    from dofnerf.errors import ConfigError
-
     source = "none" if source is None else str(source)
     if source not in SPARSE_POINT_SOURCES:
         raise ConfigError(f"data.sparse_points={source!r}: expected one of {', '.join(SPARSE_POINT_SOURCES)}")
@@ -327,34 +310,3 @@ def attach_sparse_points(scene, scene_dir: str | Path, source: Optional[str], *,
             raise DataError(f"{scene_dir}: scene scale {scene.scale} differs from the recomputed {scale}")
         scene.sparse_points = read_sparse_points(path, scene.num_images, scale, transform)
     return scene
-
-
-def main(argv: Optional[Sequence[str]] = None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m dofnerf.data.sparse",
-        description="Write sparse_points.npz (DS-NeRF's sparse depth) from a scene's ground-truth depth maps.",
-    )
-    parser.add_argument("scene_dir", help="scene folder with poses_bounds.npy and depth/NNN.npy")
-    parser.add_argument("--count", type=int, default=DEFAULT_COUNT, help="number of points (default %(default)s)")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--holdout", type=int, default=8, help="sample only training views (i %% holdout != 0)")
-    parser.add_argument("--out", default=None, help="output file (default <scene_dir>/sparse_points.npz)")
-    args = parser.parse_args(argv)
-    from dofnerf.data.llff import SPARSE_POINTS_FILE
-
-    try:
-        c2w, depth_maps, focal_px = read_scene_depth(args.scene_dir)
-        views = training_views(c2w.shape[0], args.holdout)
-        points = sparse_points_from_arrays(c2w, depth_maps, focal_px, count=args.count, seed=args.seed, views=views)
-        out = Path(args.out) if args.out else Path(args.scene_dir) / SPARSE_POINTS_FILE
-        write_sparse_points(out, points)
-    except DataError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    per_point = len(points["vis_point"]) / max(1, len(points["xyz"]))
-    print(f"wrote {out}: {len(points['xyz'])} points, {per_point:.2f} views per point")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

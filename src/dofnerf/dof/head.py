@@ -12,29 +12,9 @@ from typing import Mapping
 import torch
 from torch import Tensor
 
-from dofnerf.dof.lens import LEGACY_K_FACTOR, legacy_disparity
+from dofnerf.dof.units import lens_disparity
 from dofnerf.ops.optics import defocus_radius
 from dofnerf.ops.scatter import scatter_defocus
-
-
-def lens_disparity(disparity: Tensor, *, units: str, ndc_near: float = 1.0) -> Tensor:
-    """The disparity the lens model works in: physical (unchanged) or the released code's legacy units.
-
-    Args:
-        disparity: (...) metric inverse depth, working units (NDC: (1 - t) / ndc_near).
-        units: "physical" | "legacy".
-    """
-    if units == "physical":
-        return disparity
-    if units == "legacy":
-        t_ndc = 1.0 - disparity * ndc_near
-        return legacy_disparity(t_ndc)
-    raise ValueError(f"units must be 'physical' or 'legacy', got {units!r}")
-
-
-def k_factor_for_units(units: str) -> float:
-    """Multiplier of the learned aperture: 1 (physical) or 10 (legacy, as the released trainer)."""
-    return LEGACY_K_FACTOR if units == "legacy" else 1.0
 
 
 class ScatterHead:

@@ -17,7 +17,7 @@ Units ("physical", the default): K in pixels of signed CoC radius per unit of wo
 depth, so that the defocus radius is ``S = K * (disparity - focus_disparity)`` with disparity the metric
 inverse depth the backbone renders (thin lens: K = focal_px * aperture_diameter / 2). "legacy" reproduces
 the released trainer: its disparity is ``(1 / t_ndc) / 5`` and its K is multiplied by 10
-(see :func:`legacy_disparity`).
+(see :mod:`dofnerf.dof.units`).
 
 A frozen parameter (``learn_aperture=False`` / ``learn_focus=False``, the Table 6 ablations) is a buffer:
 excluded from the optimiser and unchanged by training.
@@ -42,24 +42,12 @@ LOG_PARAM_MIN_K = 1e-4
 #: The aperture parametrisations LensParams accepts.
 APERTURE_PARAMS = ("log", "softplus")
 
-#: The released trainer multiplies its learned aperture by this factor ("legacy" units).
-LEGACY_K_FACTOR = 10.0
-#: The released trainer divides 1/t_ndc by this factor to get its "disparity" ("legacy" units).
-LEGACY_DISPARITY_DIVISOR = 5.0
-#: Smallest t_ndc that legacy_disparity divides by: guards 1/t at the near plane (t = 0).
-LEGACY_MIN_T_NDC = 1e-3
-
 
 def inverse_softplus(value: Tensor) -> Tensor:
     """raw such that softplus(raw) == value (value clamped to >= SOFTPLUS_INVERSE_MIN); same shape."""
     value = value.clamp_min(SOFTPLUS_INVERSE_MIN)
     # log(expm1(v)) computed stably: for large v it is v + log(1 - e^-v).
     return torch.where(value > 20.0, value + torch.log(-torch.expm1(-value)), torch.log(torch.expm1(value)))
-
-
-def legacy_disparity(t_ndc: Tensor) -> Tensor:
-    """The released trainer's depth unit: (1 / t_ndc) / 5, with t_ndc clamped at LEGACY_MIN_T_NDC. (N,) -> (N,)."""
-    return 1.0 / t_ndc.clamp_min(LEGACY_MIN_T_NDC) / LEGACY_DISPARITY_DIVISOR
 
 
 class LensParams(nn.Module):

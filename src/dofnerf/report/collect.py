@@ -19,20 +19,22 @@ metrics.json identity (:func:`key_from_identity`) and from a composed cell confi
 
 from __future__ import annotations
 
-import json
 import re
 import shlex
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Optional, Sequence
 
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
+from dofnerf.config import compose, config_hash, flatten_config, group_choice, hashed_config
 from dofnerf.errors import DofnerfError
+from dofnerf.report.reference import TABLES
+from dofnerf.runs.record import METRICS_FILE, MetricsRecord, RunIdentity
 
-METRICS_FILE = "metrics.json"
 MULTIRUN_FILE = "multirun.yaml"
-TABLES = (2, 3, 4, 5, 6)
 SUITES = ("paper", "bench")
 TABLE_DIR_PATTERN = re.compile(r"^tab(\d+)$")
 TRAIN_COMMAND = "dofnerf-train"
@@ -66,19 +68,19 @@ class Run:
     """One run folder found under a table directory."""
 
     path: Path                       # the metrics.json (or the run folder when it is missing)
-    metrics: Optional[dict]          # parsed metrics.json; None when unreadable
+    metrics: Optional[MetricsRecord]  # its metrics.json; None when unreadable
     key: Optional[CellKey]
     status: str                      # finished | failed | unreadable
     note: str = ""
 
     @property
     def config_hash(self) -> Optional[str]:
-        return ((self.metrics or {}).get("identity") or {}).get("config_hash")
+        return self.metrics.identity.config_hash if self.metrics is not None else None
 
     @property
     def config(self) -> Optional[dict]:
         """The run's resolved training config (metrics.json ``config``; None for older runs)."""
-        return (self.metrics or {}).get("config")
+        return self.metrics.config if self.metrics is not None else None
 
 
 @dataclass
@@ -122,22 +124,20 @@ def row_from_flags(method: str, learn_aperture: Any, learn_focus: Any) -> str:
     return ROWS_BY_FLAGS[(bool(learn_aperture), bool(learn_focus))]
 
 
-def key_from_identity(identity: Mapping[str, Any]) -> CellKey:
+def key_from_identity(identity: RunIdentity) -> CellKey:
     """CellKey of a metrics.json ``identity`` block."""
-    try:
-        return CellKey(
-            scene=str(identity["scene"]),
-            row=row_from_flags(str(identity["method"]), identity.get("learn_aperture"), identity.get("learn_focus")),
-            backbone=str(identity["backbone"]),
-        )
-    except KeyError as exc:
-        raise DofnerfError(f"metrics.json identity has no '{exc.args[0]}'") from None
+    for name in ("scene", "method", "backbone"):
+        if getattr(identity, name) is None:
+            raise DofnerfError(f"metrics.json identity has no '{name}'")
+    return CellKey(
+        scene=str(identity.scene),
+        row=row_from_flags(str(identity.method), identity.learn_aperture, identity.learn_focus),
+        backbone=str(identity.backbone),
+    )
 
 
 def key_from_config(cfg: DictConfig) -> CellKey:
     """CellKey of a composed training config (Hydra choices resolved)."""
-    from dofnerf.config import group_choice
-
     method = str(cfg.method.name)
     dof = bool(cfg.method.dof)
     return CellKey(
@@ -166,11 +166,11 @@ def find_metrics(root: str | Path) -> list[Path]:
 def load_run(path: Path) -> Run:
     """Read one metrics.json; an unreadable or unfinished file becomes a Run with that status."""
     try:
-        metrics = json.loads(path.read_text(encoding="utf-8"))
-        key = key_from_identity(metrics["identity"])
-    except (OSError, ValueError, KeyError, TypeError, DofnerfError) as exc:
+        metrics = MetricsRecord.read(path)
+        key = key_from_identity(metrics.identity)
+    except DofnerfError as exc:
         return Run(path=path, metrics=None, key=None, status="unreadable", note=f"{type(exc).__name__}: {exc}")
-    status = str(metrics.get("status", "finished"))
+    status = str(metrics.status or "finished")
     return Run(path=path, metrics=metrics, key=key, status="finished" if status == "finished" else "failed",
                note="" if status == "finished" else f"status={status}")
 
@@ -190,9 +190,6 @@ def expand_sweep(params: Mapping[str, Any], task_overrides: Sequence[str]) -> li
     ``params`` is the sweep config's ``hydra.sweeper.params``; ``task_overrides`` the command-line
     overrides (a later key replaces an earlier one, so the command line narrows a sweep).
     """
-    from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
     strings = [f"{k}={v}" for k, v in params.items()] + list(task_overrides)
     parsed = OverridesParser.create().parse_overrides(strings)
     batches = BasicSweeper.split_arguments(parsed, max_batch_size=None)
@@ -201,8 +198,6 @@ def expand_sweep(params: Mapping[str, Any], task_overrides: Sequence[str]) -> li
 
 def sweep_config(sweep_name: str, overrides: Sequence[str] = ()) -> DictConfig:
     """The composed config of ``+sweep=<sweep_name>`` with extra overrides (hydra node included)."""
-    from dofnerf.config import compose
-
     extra = [o for o in overrides if not _override_key(o) in ("+sweep", "sweep")]
     return compose([f"+sweep={sweep_name}", *extra])
 
@@ -255,8 +250,6 @@ def read_multirun(path: Path) -> SweepRecord:
 
 def _plain_overrides(overrides: Sequence[str]) -> list[str]:
     """``overrides`` without the swept ones (``key=a,b``, ``key=range(...)``): what composes one config."""
-    from hydra.core.override_parser.overrides_parser import OverridesParser
-
     parser = OverridesParser.create()
     return [o for o in overrides if not parser.parse_override(o).is_sweep_override()]
 
@@ -280,8 +273,6 @@ def expected_cells(record: SweepRecord, table_dir: Path) -> list[ExpectedCell]:
         params = OmegaConf.to_container(base.hydra.sweeper.params, resolve=False) or {}
         jobs = expand_sweep(params, task)
         cells = []
-        from dofnerf.config import config_hash, hashed_config
-
         for job in jobs:
             cfg = sweep_config(record.sweep_name, record.hydra_overrides + job)
             subdir = str(cfg.hydra.sweep.subdir)
@@ -311,8 +302,6 @@ VARYING_KEYS_PER_SECTION = 4
 
 def varying_keys(configs: Sequence[Optional[dict]]) -> list[str]:
     """Dotted config keys whose values differ between ``configs`` (None entries ignored), sorted."""
-    from dofnerf.config import flatten_config
-
     flat = [flatten_config(c) for c in configs if c is not None]
     if len(flat) < 2:
         return []
@@ -337,8 +326,6 @@ def summarise_keys(keys: Sequence[str]) -> list[str]:
 
 
 def _variant_label(config: Optional[dict], keys: Sequence[str]) -> str:
-    from dofnerf.config import flatten_config
-
     flat = flatten_config(config or {})
     return ",".join(f"{k}={flat.get(k, '<absent>')}" for k in keys)
 

@@ -18,7 +18,9 @@ import io
 from pathlib import Path
 from typing import Any, Optional, Sequence
 
+from dofnerf.io import atomic_write_text
 from dofnerf.report.collect import ROW_BASELINE, TableRuns
+from dofnerf.runs.record import MetricsRecord
 
 PAPER_COST = {
     "device": "NVIDIA RTX 3090 (paper, scene camera)",
@@ -38,9 +40,9 @@ def _num(value: Any) -> Optional[float]:
         return None
 
 
-def ms_per_step(metrics: dict) -> Optional[float]:
+def ms_per_step(metrics: MetricsRecord) -> Optional[float]:
     """Whole-run training milliseconds per step (train_seconds / steps)."""
-    seconds, steps = _num(metrics.get("train_seconds")), _num(metrics.get("steps"))
+    seconds, steps = _num(metrics.train_seconds), _num(metrics.steps)
     return seconds * 1000.0 / steps if seconds is not None and steps else None
 
 
@@ -61,18 +63,18 @@ def cost_rows(tables: Sequence[TableRuns]) -> list[dict[str, Any]]:
             if dof is None or base.metrics is None or dof.metrics is None:
                 continue
             b, d = base.metrics, dof.metrics
-            timing = d.get("timing_ms") or {}
+            timing = d.timing_ms or {}
             row = {
                 "table": runs.table, "scene": key.scene, "backbone": key.backbone,
-                "device": b.get("device") if b.get("device") == d.get("device") else f"{b.get('device')} / {d.get('device')}",
+                "device": b.device if b.device == d.device else f"{b.device} / {d.device}",
                 "nerf_ms_per_step": ms_per_step(b), "dof_ms_per_step": ms_per_step(d),
                 "dof_pretrain_step_ms": _num(timing.get("pretrain_step_ms")),
                 "dof_joint_step_ms": _num(timing.get("joint_step_ms")),
                 "scatter_overhead_ratio": _num(timing.get("scatter_overhead_ratio")),
-                "nerf_s_per_image": _num(b.get("render_seconds_per_image")),
-                "dof_s_per_image": _num(d.get("render_seconds_per_image")),
-                "nerf_peak_mb": _num(b.get("peak_memory_mb")), "dof_peak_mb": _num(d.get("peak_memory_mb")),
-                "nerf_steps": b.get("steps"), "dof_steps": d.get("steps"),
+                "nerf_s_per_image": _num(b.render_seconds_per_image),
+                "dof_s_per_image": _num(d.render_seconds_per_image),
+                "nerf_peak_mb": _num(b.peak_memory_mb), "dof_peak_mb": _num(d.peak_memory_mb),
+                "nerf_steps": b.steps, "dof_steps": d.steps,
             }
             row["train_overhead_pct"] = overhead_percent(row["dof_ms_per_step"], row["nerf_ms_per_step"])
             row["render_overhead_pct"] = overhead_percent(row["dof_s_per_image"], row["nerf_s_per_image"])
@@ -135,7 +137,7 @@ def lens_rows(tables: Sequence[TableRuns]) -> tuple[list[dict], list[dict]]:
     summary, images = [], []
     for runs in tables:
         for key, run in sorted(runs.runs.items()):
-            lens = (run.metrics or {}).get("lens") or {}
+            lens = (run.metrics.lens if run.metrics is not None else None) or {}
             per_image = [r for r in lens.get("per_image") or [] if r.get("K_true") is not None
                          or r.get("focus_disparity_true") is not None]
             if not per_image:
@@ -190,8 +192,6 @@ def render_lens_csv(images: Sequence[dict]) -> str:
 
 
 def write_cost_and_lens(tables: Sequence[TableRuns], out_dir: str | Path) -> list[Path]:
-    from dofnerf.io import atomic_write_text
-
     out_dir = Path(out_dir)
     rows = cost_rows(tables)
     summary, images = lens_rows(tables)

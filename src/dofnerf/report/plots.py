@@ -10,6 +10,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Optional, Sequence
 
+from dofnerf.io import atomic_write
 from dofnerf.report.collect import Run, TableRuns
 
 ROW_COLOURS = {"baseline": "tab:blue", "both": "tab:red", "aperture_only": "tab:orange", "focus_only": "tab:green",
@@ -20,7 +21,7 @@ LINESTYLES = ("-", "--", ":", "-.")
 def curve_points(run: Run) -> tuple[list[float], list[float]]:
     """(wall seconds, PSNR) of a run's curve, points with a missing or non-finite value dropped."""
     xs, ys = [], []
-    for point in (run.metrics or {}).get("curve") or []:
+    for point in (run.metrics.curve if run.metrics is not None else None) or []:
         t, p = point.get("wall_seconds"), point.get("psnr")
         if isinstance(t, (int, float)) and isinstance(p, (int, float)) and p == p and t == t:
             xs.append(float(t))
@@ -33,12 +34,10 @@ def _plot(lines: Sequence[tuple[str, str, str, list[float], list[float]]], title
     lines = [l for l in lines if l[3]]
     if not lines:
         return None
-    import matplotlib
+    import matplotlib  # imported when a plot is drawn: about a second of start-up
 
     matplotlib.use("Agg", force=True)
     import matplotlib.pyplot as plt
-
-    from dofnerf.io import atomic_write
 
     fig, ax = plt.subplots(figsize=(7.0, 4.5), dpi=100)
     for label, colour, style, xs, ys in lines:

@@ -23,7 +23,8 @@ from pathlib import Path
 from typing import Any, Optional, Sequence
 
 from dofnerf.errors import DofnerfError
-from dofnerf.report.collect import ROW_BASELINE, CellKey, TableRuns
+from dofnerf.io import atomic_write_text
+from dofnerf.report.collect import ROW_BASELINE, CellKey, TableRuns, summarise_keys
 
 METRICS = ("psnr", "ssim", "lpips")
 HIGHER_IS_BETTER = {"psnr": True, "ssim": True, "lpips": False}
@@ -159,19 +160,17 @@ def build_table(runs: TableRuns, reference: dict) -> Table:
                            ours=ours, paper=dict(ref) if ref else {m: None for m in METRICS},
                            status="missing", rerun=commands.get(key), variant=key.variant)
             if run is not None and run.metrics is not None:
-                metrics = run.metrics.get("metrics", {})
-                row.ours = {m: _finite(metrics.get(m)) for m in METRICS}
+                scores = run.metrics.metrics
+                row.ours = {m: _finite(getattr(scores, m)) for m in METRICS}
                 row.status = "finished"
                 row.run_dir = str(run.path.parent)
-                row.lpips_note = metrics.get("lpips_note")
-                row.steps = run.metrics.get("steps")
+                row.lpips_note = scores.lpips_note
+                row.steps = run.metrics.steps
             block.append(row)
         for metric in METRICS:
             _mark_best(block, metric, "ours", "bold_ours")
             _mark_best(block, metric, "paper", "bold_paper")
         rows.extend(block)
-    from dofnerf.report.collect import summarise_keys
-
     return Table(table=table, suite=suite, rows=rows, show_diff=suite != "bench", problems=list(runs.problems),
                  notes=list(runs.notes), launch_command=runs.launch_command,
                  varying_keys=summarise_keys(runs.varying_keys))
@@ -405,8 +404,6 @@ def render_csv(table: Table) -> str:
 
 def write_table(table: Table, out_dir: str | Path) -> list[Path]:
     """Write tab<N>.md, tab<N>.tex and tab<N>.csv atomically; return the paths."""
-    from dofnerf.io import atomic_write_text
-
     out_dir = Path(out_dir)
     stem = f"tab{table.table}"
     return [

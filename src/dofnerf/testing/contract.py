@@ -40,6 +40,9 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from dofnerf.api import Backbone, Rays, RenderOutput, SceneInfo
+from dofnerf.data.rays import grid_pixels, make_rays
+from dofnerf.dof.head import ScatterHead
+from dofnerf.dof.lens import LensParams
 
 Factory = Callable[[SceneInfo], Backbone]
 
@@ -77,8 +80,6 @@ def make_camera_rays(
     NDC rays when ``scene_info.ndc`` (through :func:`dofnerf.data.rays.make_rays`), else metric rays
     on [near, far].
     """
-    from dofnerf.data.rays import grid_pixels, make_rays
-
     pose = torch.eye(3, 4, dtype=dtype)
     pose[0, 3], pose[1, 3] = float(shift[0]), float(shift[1])
     pixels = grid_pixels(height, width)
@@ -91,8 +92,6 @@ def make_camera_rays(
 
 def make_random_rays(scene_info: SceneInfo = DEFAULT_SCENE, n: int = 64, *, seed: int = 0) -> Rays:
     """``n`` rays of random pixels of a 32 x 24 camera at random small offsets, random image indices."""
-    from dofnerf.data.rays import make_rays
-
     g = torch.Generator().manual_seed(seed)
     pixels = torch.stack([torch.randint(0, 32, (n,), generator=g), torch.randint(0, 24, (n,), generator=g)], -1)
     poses = torch.eye(3, 4).repeat(n, 1, 1)
@@ -308,9 +307,6 @@ def check_training_step(
     gradients must be finite and non-zero. Returns {"before": loss, "after": loss} (evaluation-mode
     losses, which are deterministic).
     """
-    from dofnerf.dof.head import ScatterHead
-    from dofnerf.dof.lens import LensParams
-
     torch.manual_seed(0)
     backbone = factory(scene_info)
     backbone.train()

@@ -13,6 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from dofnerf.data.layout import DEPTH_FOLDER, IMAGES_FOLDER, KINDS, POSES_BOUNDS_FILE
+from dofnerf.data.llff_format import encode_poses_bounds
+from dofnerf.io import write_png
+
 CARD_DEPTH = 4.0
 """Depth of the foreground card (dataset units)."""
 WALL_DEPTH = 10.0
@@ -44,9 +48,6 @@ def render_plane_view(centre_xy: tuple[float, float], height: int, width: int, f
 def write_plane_scene(folder: str | Path, *, num_views: int = 8, height: int = 24, width: int = 32,
                       focal_px: float = 28.0, depth: bool = True) -> Path:
     """Write the scene into ``folder`` (created); returns it."""
-    from dofnerf.data.llff_format import encode_poses_bounds
-    from dofnerf.io import write_png
-
     folder = Path(folder)
     side = int(np.ceil(np.sqrt(num_views)))
     offsets = [((k % side) / max(side - 1, 1) - 0.5, (k // side) / max(side - 1, 1) - 0.5) for k in range(num_views)]
@@ -56,12 +57,12 @@ def write_plane_scene(folder: str | Path, *, num_views: int = 8, height: int = 2
     c2w[:, :2, 3] = np.asarray(centres)
     bounds = np.tile([0.9 * CARD_DEPTH, 1.1 * WALL_DEPTH], (num_views, 1))
     folder.mkdir(parents=True, exist_ok=True)
-    np.save(folder / "poses_bounds.npy", encode_poses_bounds(c2w, height, width, focal_px, bounds))
+    np.save(folder / POSES_BOUNDS_FILE, encode_poses_bounds(c2w, height, width, focal_px, bounds))
     for k, centre in enumerate(centres):
         image, depth_map = render_plane_view(centre, height, width, focal_px)
-        for kind in ("f11", "f4_obj", "f4_bak"):
-            write_png(folder / "images" / kind / f"{k:03d}.png", image)
+        for kind in KINDS:
+            write_png(folder / IMAGES_FOLDER / kind / f"{k:03d}.png", image)
         if depth:
-            (folder / "depth").mkdir(exist_ok=True)
-            np.save(folder / "depth" / f"{k:03d}.npy", depth_map)
+            (folder / DEPTH_FOLDER).mkdir(exist_ok=True)
+            np.save(folder / DEPTH_FOLDER / f"{k:03d}.npy", depth_map)
     return folder

@@ -8,7 +8,7 @@ train:
   pretrain_steps: 600
   batch_rays: 512
   lr_decay_steps: 1200
-  # evaluate the average of the last ~50 steps' parameters (lit/ema.py): about +0.1 dB from step 500 on
+  # evaluate the average of the last ~50 steps' parameters (dofnerf.train.ema): about +0.1 dB from step 500 on
   ema_decay: 0.98
 eval:
   # 24 curve points over the run (NeRF's cpu profile has 12 over 3000 steps): the time to reach a PSNR is

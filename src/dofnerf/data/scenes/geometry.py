@@ -124,7 +124,7 @@ _HORSE: list[Tensor] = []
 
 def _horse_mask() -> Tensor:
     if not _HORSE:
-        import skimage.data as sd
+        import skimage.data as sd  # scikit-image loads in about a second; only scene generation needs it
 
         _HORSE.append(torch.from_numpy(~np.asarray(sd.horse(), dtype=bool)))  # True on the horse
     return _HORSE[0]

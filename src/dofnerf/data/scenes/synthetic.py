@@ -32,8 +32,20 @@ from typing import Optional
 import numpy as np
 import torch
 
+from dofnerf.data.layout import (
+    DEPTH_FOLDER,
+    IMAGES_FOLDER,
+    KIND_ALL_IN_FOCUS,
+    KIND_BACKGROUND,
+    KIND_FOREGROUND,
+    LENS_TRUTH_FILE,
+    POSES_BOUNDS_FILE,
+)
+from dofnerf.data.scenes.images import write_scene_image
+from dofnerf.data.scenes.textures import srgb_to_linear
 from dofnerf.errors import ConfigError, DataError
-from dofnerf.io import atomic_write_json, list_images, read_image, write_png
+from dofnerf.io import atomic_write_json, list_images, read_image
+from dofnerf.ops.scatter import scatter_defocus
 
 SYNTHETIC_GAMMA = 4.0
 """Gamma of the scatter's linearisation for the synthetic protocol (BokehMe's value)."""
@@ -107,10 +119,6 @@ def synthesize_dof(
     Returns:
         lens-truth entries (one per written full-resolution image), as in ``lens_truth.json``.
     """
-    from dofnerf.ops.scatter import scatter_defocus
-    from dofnerf.data.scenes.generate import _write_image  # shared PNG + images_<factor> writer
-    from dofnerf.data.scenes.textures import srgb_to_linear
-
     for key, value in (("blur_parameter", blur_parameter), ("gamma", gamma)):
         if not np.isfinite(value) or value <= 0:
             raise ConfigError(f"{key}={value!r} must be a positive number")
@@ -118,21 +126,21 @@ def synthesize_dof(
         if not 0.0 <= value <= 1.0:
             raise ConfigError(f"{key}={value!r} must be in [0, 1] (a fraction of the normalised disparity)")
     scene_dir = Path(scene_dir)
-    images_dir = scene_dir / "images"
-    plain = not (images_dir / "f11").is_dir()
-    source_dir = images_dir if plain else images_dir / "f11"
+    images_dir = scene_dir / IMAGES_FOLDER
+    plain = not (images_dir / KIND_ALL_IN_FOCUS).is_dir()
+    source_dir = images_dir if plain else images_dir / KIND_ALL_IN_FOCUS
     if not source_dir.is_dir():
         raise DataError(f"{source_dir}: no images folder; expected images/f11/ or images in images/")
     sources = list_images(source_dir)
-    depths = _read_depths(scene_dir / "depth")
+    depths = _read_depths(scene_dir / DEPTH_FOLDER)
     if len(sources) != len(depths):
         raise DataError(f"{scene_dir}: {len(sources)} images in {source_dir} but {len(depths)} depth maps in depth/")
     if not overwrite:
-        for kind in ("f4_bak", "f4_obj") + (("f11",) if plain else ()):
+        for kind in (KIND_BACKGROUND, KIND_FOREGROUND) + ((KIND_ALL_IN_FOCUS,) if plain else ()):
             if (images_dir / kind).exists():
                 raise DataError(f"{images_dir / kind}: exists; pass overwrite=true to replace its images")
     focal = None
-    poses_path = scene_dir / "poses_bounds.npy"
+    poses_path = scene_dir / POSES_BOUNDS_FILE
     if poses_path.is_file():
         focal = float(np.load(poses_path)[0, 14])
     entries = []
@@ -142,15 +150,15 @@ def synthesize_dof(
         if factor is not None and (image.shape[0] % factor or image.shape[1] % factor):
             raise ConfigError(f"factor={factor}: {src} is {image.shape[1]}x{image.shape[0]}, not divisible")
         if plain:
-            _write_image(scene_dir, "f11", index, srgb_to_linear(image), factor, name=src.stem)
-        for kind, focus in (("f4_bak", focus_bak), ("f4_obj", focus_obj)):
+            write_scene_image(scene_dir, KIND_ALL_IN_FOCUS, index, srgb_to_linear(image), factor, name=src.stem)
+        for kind, focus in ((KIND_BACKGROUND, focus_bak), (KIND_FOREGROUND, focus_obj)):
             defocus, k, focus_disp = synthetic_defocus(depth, focus, blur_parameter)
             out = scatter_defocus(image[None].contiguous(), defocus[None].contiguous(), gamma=gamma)[0]
-            _write_image(scene_dir, kind, index, srgb_to_linear(out.clamp(0, 1)), factor, name=src.stem)
+            write_scene_image(scene_dir, kind, index, srgb_to_linear(out.clamp(0, 1)), factor, name=src.stem)
             entries.append({
                 "index": index,
                 "kind": kind,
-                "file": f"images/{kind}/{src.stem}.png",
+                "file": f"{IMAGES_FOLDER}/{kind}/{src.stem}.png",
                 "focal_px": focal,
                 "aperture_diameter": None if focal is None else 2.0 * k / focal,
                 "focus_distance": (1.0 / focus_disp) if focus_disp > 0 else None,
@@ -159,7 +167,7 @@ def synthesize_dof(
                 "protocol": {"blur_parameter": blur_parameter, "focus": focus, "gamma": gamma},
             })
     if write_truth:
-        target = scene_dir / "lens_truth.json"
+        target = scene_dir / LENS_TRUTH_FILE
         if target.exists() and not overwrite:
             raise DataError(f"{target}: exists; pass overwrite=true to replace it")
         atomic_write_json(target, {"protocol": "synthetic", "images": entries})

@@ -37,7 +37,7 @@ def _rgb(array: np.ndarray) -> np.ndarray:
 
 
 def _skimage(name: str) -> np.ndarray:
-    import skimage.data as sd
+    import skimage.data as sd  # scikit-image loads in about a second; only scene generation needs it
 
     out = getattr(sd, name)()
     if isinstance(out, tuple):  # stereo_motorcycle -> (left, right, disparity)
@@ -108,7 +108,7 @@ def load_texture(name: str, *, max_width: int | None = None) -> np.ndarray:
 
 @functools.lru_cache(maxsize=64)
 def _resized(name: str, width: int) -> np.ndarray:
-    from skimage.transform import resize
+    from skimage.transform import resize  # see _skimage
 
     full = _linear_full(name)
     height = max(1, int(round(full.shape[0] * width / full.shape[1])))

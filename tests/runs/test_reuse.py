@@ -8,7 +8,9 @@ import json
 from omegaconf import OmegaConf
 
 from dofnerf.config import compose, config_hash
-from dofnerf.lit.run import METRICS_FILE, find_finished_twin, resolve_run_dir, train_run
+from dofnerf.runs.folder import find_finished_twin, resolve_run_dir
+from dofnerf.runs.record import METRICS_FILE
+from dofnerf.runs.run import train_run
 
 
 def _cfg(tmp_path, *extra):

@@ -1,8 +1,8 @@
 """Standalone fit check of the grid backbone on a synthetic forward-facing scene (no data files).
 
-    python -m dofnerf.backbones.grid.fitcheck --steps 1500 --threads 2
-    python -m dofnerf.backbones.grid.fitcheck --bench --threads 2
-    python -m dofnerf.backbones.grid.fitcheck --scene cards --steps 400 --lr-decay 0.1 --set sampler=field
+    python -m benchmarks.fitcheck --steps 1500 --threads 2
+    python -m benchmarks.fitcheck --bench --threads 2
+    python -m benchmarks.fitcheck --scene cards --steps 400 --lr-decay 0.1 --set sampler=field
 
 The scene: a few axis-aligned textured rectangles at different depths in front of a textured
 background wall, seen by a small grid of forward-facing pinhole cameras (NDC rays from
@@ -14,7 +14,7 @@ random rays of the training views with Adam (one group per ``param_groups()`` en
 turn, each with its own optimiser and random streams (the same batches as a plain fit of it), so that
 their times are measured under the same machine load; on a shared or throttled machine that is the only
 way to compare milliseconds, since the same run can take 30% longer a few minutes later.
-``--ema-decay D`` evaluates parameter averages (``train.ema_decay``, ``dofnerf.lit.ema``).
+``--ema-decay D`` evaluates parameter averages (``train.ema_decay``, ``dofnerf.train.ema``).
 ``--scene NAME`` fits a built-in scene instead (its training images, blurred as generated; PSNR is the
 mean over its all-in-focus test views): the quick loop behind the grid ablations in docs/backbones.md.
 """
@@ -34,7 +34,7 @@ from torch import Tensor
 from dofnerf.api import Rays, SceneInfo
 from dofnerf.backbones.grid.model import GridBackbone
 from dofnerf.data.rays import grid_pixels, make_rays
-from dofnerf.lit.ema import ParameterEMA
+from dofnerf.train.ema import ParameterEMA
 
 #: (z_world, x0, x1, y0, y1, texture frequency, colour phase) of each rectangle, nearest first; the
 #: last one is the background wall and covers every camera's view.

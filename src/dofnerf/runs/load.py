@@ -9,7 +9,11 @@ import torch
 from omegaconf import DictConfig, OmegaConf
 
 from dofnerf.config import plain_config
+from dofnerf.data.from_config import load_scene_from_config
+from dofnerf.data.scene import scene_info_for
 from dofnerf.errors import DofnerfError
+from dofnerf.runs.folder import check_checkpoint
+from dofnerf.train.module import DofNerfModule
 
 
 def run_config(run_dir: str | Path) -> DictConfig:
@@ -24,6 +28,7 @@ def run_config(run_dir: str | Path) -> DictConfig:
 
 
 def best_checkpoint(run_dir: str | Path) -> Path:
+    """The run's ``checkpoints/last.ckpt``, else its latest ``step*.ckpt``; DofnerfError when there is none."""
     folder = Path(run_dir) / "checkpoints"
     last = folder / "last.ckpt"
     if last.is_file():
@@ -36,10 +41,6 @@ def best_checkpoint(run_dir: str | Path) -> Path:
 
 def load_run(run_dir: str | Path, checkpoint: Optional[str | Path] = None, device: str = "cpu"):
     """(cfg, scene, module) of a run, the module's weights from its last checkpoint, in eval mode."""
-    from dofnerf.data.from_config import load_scene_from_config
-    from dofnerf.lit.module import DofNerfModule
-    from dofnerf.lit.run import check_checkpoint, scene_info_for
-
     cfg = run_config(run_dir)
     scene = load_scene_from_config(cfg.data)
     path = Path(checkpoint) if checkpoint else best_checkpoint(run_dir)

@@ -1,4 +1,4 @@
-"""Benchmark of ``scatter_defocus`` (not a test): ``python -m dofnerf.bench.scatter [--quick] [--device]``.
+"""Benchmark of ``scatter_defocus`` (not a test): ``python -m benchmarks.scatter [--quick] [--device]``.
 
 Prints a markdown table: for patches 32^2, 48^2, 64^2 and full images 128x96 and 504x378 (W x H), at max
 radius 2, 5, 10 and 20 px: forward and forward+backward time (float32), visits per second (a visit is

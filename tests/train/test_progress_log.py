@@ -7,7 +7,7 @@ from types import SimpleNamespace
 
 import torch
 
-from dofnerf.lit.callbacks import PlainProgressLog
+from dofnerf.train.callbacks import PlainProgressLog
 
 
 def test_plain_progress_log_prints_a_bounded_number_of_lines():

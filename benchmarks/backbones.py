@@ -1,6 +1,6 @@
 """Speed against error of the backbones, measured in one invocation (issue 5's comparison).
 
-    python -m dofnerf.bench.backbones [--out DIR] [--backbones nerf,grid] [--methods nerf,dof] [-- overrides]
+    python -m benchmarks.backbones [--out DIR] [--backbones nerf,grid] [--methods nerf,dof] [-- overrides]
 
 Trains every (backbone, method) pair on the built-in default scene with ``profile=cpu`` (one after the
 other, so they do not share the CPU), then prints for each run: final all-in-focus PSNR over all test

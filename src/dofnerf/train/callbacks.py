@@ -14,7 +14,7 @@ from lightning.pytorch.callbacks import TQDMProgressBar
 from lightning.pytorch.plugins.io import TorchCheckpointIO
 
 from dofnerf.io import atomic_path, write_png
-from dofnerf.lit.evaluate import evaluate_views
+from dofnerf.runs.evaluate import evaluate_views
 
 
 class AtomicCheckpointIO(TorchCheckpointIO):
@@ -31,7 +31,7 @@ PREVIEW_MIN_DISPARITY_RANGE = 1e-8
 
 def disparity_to_rgb(disparity: torch.Tensor) -> np.ndarray:
     """(H, W) disparity -> (H, W, 3) colour image in [0, 1] (min-max normalised, 'turbo' colormap)."""
-    import matplotlib
+    import matplotlib  # imported on first use: a second of start-up that only previews and renders need
 
     d = disparity.detach().float().cpu().numpy()
     lo, hi = np.percentile(d, 1), np.percentile(d, 99)

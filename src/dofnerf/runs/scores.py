@@ -1,4 +1,4 @@
-"""Image metrics: PSNR and SSIM (torchmetrics) and LPIPS (the lpips package).
+"""Image scores: PSNR and SSIM (torchmetrics), LPIPS (the lpips package), and PSNR of a batch MSE.
 
 LPIPS needs ImageNet backbone weights (AlexNet by default, VGG by config) that torchvision downloads at
 run time; these machines cannot download. :class:`LpipsScorer` looks for them in the local torch hub
@@ -8,13 +8,22 @@ saying where to put the file. It never scores with untrained weights.
 
 from __future__ import annotations
 
+import contextlib
+import io
+import math
 import os
 import sys
 from pathlib import Path
 from typing import Optional
 
 import torch
+import torchvision.models as tvm
 from torch import Tensor
+from torchmetrics.functional.image import peak_signal_noise_ratio, structural_similarity_index_measure
+
+#: Smallest MSE turned into a PSNR by :func:`psnr_from_mse`: guards log10(0) for a perfectly fitted
+#: batch (the PSNR shown is then capped at 100 dB).
+PSNR_MIN_MSE = 1e-10
 
 #: torchvision weights enum member of each LPIPS backbone.
 _LPIPS_WEIGHTS = {"alex": ("AlexNet_Weights", "IMAGENET1K_V1"), "vgg": ("VGG16_Weights", "IMAGENET1K_V1")}
@@ -22,15 +31,17 @@ _LPIPS_WEIGHTS = {"alex": ("AlexNet_Weights", "IMAGENET1K_V1"), "vgg": ("VGG16_W
 
 def psnr(prediction: Tensor, target: Tensor) -> float:
     """PSNR in dB of (H, W, 3) images in [0, 1] (torchmetrics, data_range 1)."""
-    from torchmetrics.functional.image import peak_signal_noise_ratio
-
     return float(peak_signal_noise_ratio(prediction.clamp(0, 1).double(), target.double(), data_range=1.0))
+
+
+def psnr_from_mse(mse: float) -> float:
+    """PSNR (dB) of an MSE of colours in [0, 1] (a training batch's, for the progress bar and the logs),
+    capped at 100 dB (:data:`PSNR_MIN_MSE`)."""
+    return -10.0 * math.log10(max(float(mse), PSNR_MIN_MSE))
 
 
 def ssim(prediction: Tensor, target: Tensor) -> float:
     """SSIM of (H, W, 3) images in [0, 1] (torchmetrics, Gaussian window 11, sigma 1.5)."""
-    from torchmetrics.functional.image import structural_similarity_index_measure
-
     p = prediction.clamp(0, 1).permute(2, 0, 1)[None].double()
     t = target.permute(2, 0, 1)[None].double()
     return float(structural_similarity_index_measure(p, t, data_range=1.0))
@@ -38,8 +49,6 @@ def ssim(prediction: Tensor, target: Tensor) -> float:
 
 def lpips_weights_path(net: str) -> Path:
     """Where torchvision looks for the ImageNet weights of LPIPS backbone ``net`` (torch hub cache)."""
-    import torchvision.models as tvm
-
     enum_name, member = _LPIPS_WEIGHTS[net]
     url = getattr(getattr(tvm, enum_name), member).url
     return Path(torch.hub.get_dir()) / "checkpoints" / os.path.basename(url)
@@ -69,10 +78,7 @@ class LpipsScorer:
             if not quiet:
                 print(f"notice: {self.unavailable_reason}", file=sys.stderr)
             return
-        import contextlib
-        import io
-
-        import lpips
+        import lpips  # imported only where its weights exist: it loads torchvision's models on import
 
         with contextlib.redirect_stdout(io.StringIO()):
             self.model = lpips.LPIPS(net=net, verbose=False).to(self.device).eval()

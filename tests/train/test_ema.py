@@ -1,4 +1,4 @@
-"""Parameter averages (train.ema_decay, dofnerf.lit.ema): the update against its written-out form, the
+"""Parameter averages (train.ema_decay, dofnerf.train.ema): the update against its written-out form, the
 warm-up schedule, reset / swap, and a training run whose evaluations read the averages."""
 
 from __future__ import annotations
@@ -9,7 +9,7 @@ from torch import nn
 
 from dofnerf.config import compose
 from dofnerf.errors import ConfigError
-from dofnerf.lit.ema import EMA_WARMUP, ParameterEMA, ema_decay_at, ema_update_reference
+from dofnerf.train.ema import EMA_WARMUP, ParameterEMA, ema_decay_at, ema_update_reference
 
 
 def test_decay_warm_up_schedule():

@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from dofnerf.lit.metrics import LpipsScorer, lpips_weights_path, mean_or_none, psnr, ssim
+from dofnerf.runs.scores import LpipsScorer, lpips_weights_path, mean_or_none, psnr, psnr_from_mse, ssim
 
 
 def test_psnr_matches_closed_form():
@@ -54,22 +54,20 @@ def test_lpips_loads_weights_from_the_hub_cache(tmp_path, monkeypatch):
 
 
 def test_progress_psnr_of_a_perfect_batch_is_capped():
-    from dofnerf.lit.module import batch_psnr
-
-    assert batch_psnr(0.0) == pytest.approx(100.0)
-    assert batch_psnr(0.01) == pytest.approx(20.0)
+    assert psnr_from_mse(0.0) == pytest.approx(100.0)
+    assert psnr_from_mse(0.01) == pytest.approx(20.0)
 
 
 def test_preview_of_a_flat_disparity_map_is_finite():
     import numpy as np
 
-    from dofnerf.lit.callbacks import disparity_to_rgb
+    from dofnerf.train.callbacks import disparity_to_rgb
 
     assert np.isfinite(disparity_to_rgb(torch.full((4, 5), 0.3))).all()
 
 
 def test_spiral_focus_depth_with_a_zero_near_bound_is_finite():
-    from dofnerf.cli.render import SPIRAL_MIN_BOUND, spiral_focus_depth
+    from dofnerf.render import SPIRAL_MIN_BOUND, spiral_focus_depth
 
     assert math.isfinite(spiral_focus_depth(0.0, 10.0))
     assert spiral_focus_depth(0.0, 10.0) == pytest.approx(2 / (1 / SPIRAL_MIN_BOUND + 0.1))
