@@ -13,7 +13,7 @@ STAMP := $(VENV)/.dofnerf-installed
 $(STAMP): pyproject.toml $(PLUGINS)
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PIP) install -q --upgrade pip >/dev/null 2>&1 || true
-	$(PIP) install -q -e ".[test,launchers]"
+	$(PIP) install -q -e ".[test,launchers,search]"
 	@for p in $(dir $(PLUGINS)); do echo "installing plugin $$p"; $(PIP) install -q --no-deps -e $$p || exit 1; done
 	@touch $(STAMP)
 

@@ -96,7 +96,8 @@ def plain_config(cfg: DictConfig, *, skip: Sequence[str] = ("hydra",)) -> dict:
 #: Keys that do not change what a run trains, left out of :func:`config_hash`: Hydra's own node, where
 #: runs go, resume / overwrite flags, torch threads, the sweep's bookkeeping (``report``, ``reuse_from``),
 #: where this launch stops training, and the console progress bar. Dotted keys name nested entries.
-HASH_EXCLUDED_KEYS = ("hydra", "output_root", "run_name", "resume", "force", "threads", "report", "reuse_from")
+HASH_EXCLUDED_KEYS = ("hydra", "output_root", "run_name", "resume", "force", "threads", "report", "reuse_from",
+                      "search")
 HASH_EXCLUDED_NESTED = ("train.stop_at_step", "trainer.enable_progress_bar")
 #: Hex digits of the config hash that a run folder's name carries (metrics.json keeps all 16).
 RUN_NAME_HASH_DIGITS = 8
@@ -107,6 +108,8 @@ RUN_NAME_SILENT_KEYS = frozenset({
     "data", "data.scene", "method", "backbone", "lens", "profile", "seed", "sweep", "experiment", "cell",
     "launcher", "trainer.enable_progress_bar", "train.stop_at_step", *HASH_EXCLUDED_KEYS,
 })
+#: Significant digits of a float value in the readable part of a run folder's name.
+RUN_NAME_FLOAT_DIGITS = 4
 #: Longest readable override part of a run folder's name (characters); the hash keeps longer ones apart.
 RUN_NAME_MAX_OVERRIDES_CHARS = 60
 
@@ -115,6 +118,10 @@ def hashed_config(cfg: DictConfig) -> dict:
     """The resolved config that :func:`config_hash` hashes: without :data:`HASH_EXCLUDED_KEYS` and
     :data:`HASH_EXCLUDED_NESTED`. A plain dict; the run's identity is this dict."""
     container = plain_config(cfg, skip=HASH_EXCLUDED_KEYS)
+    if not (container.get("method") or {}).get("dof", True):
+        # the lens settings do not change a run without the DoF plug-in (NeRF baselines of different
+        # lens rows or lens learning rates are one run)
+        container.pop("lens", None)
     for dotted in HASH_EXCLUDED_NESTED:
         head, _, leaf = dotted.rpartition(".")
         node = container
@@ -183,7 +190,14 @@ def _override_text(override: str) -> Optional[str]:
     bare = key.lstrip("+~")
     if bare in RUN_NAME_SILENT_KEYS or bare.split(".")[0] in ("hydra",) or bare.startswith("hydra/"):
         return None
-    value = re.sub(r"[^A-Za-z0-9._+\-]+", "_", value.strip().strip("'\"")).strip("_") or "_"
+    value = value.strip().strip("'\"")
+    try:
+        number = float(value)
+    except ValueError:
+        number = None
+    if number is not None and not value.lstrip("+-").isdigit() and math.isfinite(number):
+        value = format(number, f".{RUN_NAME_FLOAT_DIGITS}g")  # the hash keeps finer values apart
+    value = re.sub(r"[^A-Za-z0-9._+\-]+", "_", value).strip("_") or "_"
     return f"{bare}={value}"
 
 
@@ -314,9 +328,10 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_positive_int(cfg, "data.factor")
     require_choice(cfg, "data.train_mix", ["alternate", "f4_obj", "f4_bak", "f11"])
     if cfg.data.kind == "builtin":
-        from dofnerf.data.scenes.catalog import SCENE_NAMES
+        from dofnerf.data.scenes.catalog import SCENE_NAMES, is_builtin_scene
 
-        require_choice(cfg, "data.scene", SCENE_NAMES)
+        if not is_builtin_scene(str(_get(cfg, "data.scene"))):
+            require_choice(cfg, "data.scene", [*SCENE_NAMES, "proc-<seed>"])
         for key in ("data.width", "data.height", "data.num_views"):
             require_positive_int(cfg, key)
     if cfg.method.dof:
@@ -328,6 +343,9 @@ def validate_train_config(cfg: DictConfig) -> None:
         require_positive_float(cfg, "lens.init_K", allow_zero=True)
         require_positive_float(cfg, "lens.init_focus_disparity")
         require_choice(cfg, "lens.init", ["data", "constant"])
+        from dofnerf.dof.estimate import GROUP_MODES
+
+        require_choice(cfg, "lens.groups", GROUP_MODES)
         require_choice(cfg, "lens.aperture_param", ["log", "softplus"])
         require_positive_float(cfg, "lens.init_in_focus_tolerance", allow_zero=True)
         require_positive_float(cfg, "lens.init_in_focus_max_radius_px", allow_zero=True)

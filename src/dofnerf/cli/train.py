@@ -9,6 +9,7 @@ Examples::
 
 from __future__ import annotations
 
+import math
 import sys
 
 import hydra
@@ -19,27 +20,34 @@ from dofnerf.cli._common import prepare_hydra, user_errors_exit
 
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
 @user_errors_exit
-def _app(cfg: DictConfig) -> None:
+def _app(cfg: DictConfig) -> float:
+    """Train the configured run(s); returns the all-in-focus PSNR (the mean over ``search.scenes`` when
+    set) so that Hydra sweepers can optimise it, NaN when there is none (a failed or stopped run)."""
     from dofnerf.errors import DofnerfError
-    from dofnerf.lit.run import mark_failed, train_run
+    from dofnerf.lit.objective import train_objective
+    from dofnerf.lit.run import mark_failed, resolve_run_dir
 
     try:
-        metrics = train_run(cfg)
+        result = train_objective(cfg, resolve_run_dir(cfg))
     except DofnerfError as exc:
         if not _is_multirun():
             raise
         # in a sweep one bad cell must not stop the others: record it, report it, go on
         path = mark_failed(cfg, str(exc))
         print(f"error: {exc} (cell marked failed: {path})", file=sys.stderr)
-        return
-    if metrics.get("status") != "finished":
-        return
-    m = metrics["metrics"]
-    lpips = "n/a" if m["lpips"] is None else f"{m['lpips']:.4f}"
-    print(
-        f"done: {metrics['identity']['method']} on {metrics['identity']['scene']}: "
-        f"PSNR {m['psnr']:.3f}  SSIM {m['ssim']:.4f}  LPIPS {lpips}  -> {metrics['identity']['run_dir']}"
-    )
+        return math.nan
+    for metrics in result["runs"]:
+        if metrics.get("status") != "finished":
+            continue
+        m = metrics["metrics"]
+        lpips = "n/a" if m["lpips"] is None else f"{m['lpips']:.4f}"
+        print(
+            f"done: {metrics['identity']['method']} on {metrics['identity']['scene']}: "
+            f"PSNR {m['psnr']:.3f}  SSIM {m['ssim']:.4f}  LPIPS {lpips}  -> {metrics['identity']['run_dir']}"
+        )
+    if len(result["runs"]) > 1 and result["psnr"] is not None:
+        print(f"mean PSNR over {len(result['runs'])} scenes: {result['psnr']:.3f}")
+    return math.nan if result["psnr"] is None else float(result["psnr"])
 
 
 def _is_multirun() -> bool:

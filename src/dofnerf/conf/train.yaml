@@ -30,6 +30,10 @@ force: false
 # A folder of finished runs (searched recursively): a run whose config hash equals one of them is
 # copied from it instead of trained (the bench sweeps set it, so cells shared by tables train once).
 reuse_from: null
+# Hyper-parameter search (lit/objective.py): a list of data.scene values to train this configuration on,
+# one after another; the app then returns their mean all-in-focus PSNR (what an Optuna sweep maximises).
+search:
+  scenes: null
 # torch threads (CPU); null = torch's default. Two processes training at once on 2 cores halve both.
 threads: null
 

@@ -26,6 +26,7 @@ excluded from the optimiser and unchanged by training.
 from __future__ import annotations
 
 import math
+from typing import Optional, Sequence
 
 import torch
 import torch.nn.functional as F
@@ -72,6 +73,8 @@ class LensParams(nn.Module):
         learn_aperture, learn_focus: whether each is a learnable parameter or a frozen buffer.
         k_factor: multiplies the parametrised K (1 in physical units, 10 in legacy units).
         aperture_param: "log" (K = k_factor e^raw) or "softplus" (K = k_factor softplus(raw)).
+        group_of_image: optional (num_images,) lens group of every image: images of a group share one
+            K (taken with the same aperture), each keeps its own focus. None: one K per image (the paper).
     """
 
     def __init__(
@@ -84,6 +87,7 @@ class LensParams(nn.Module):
         learn_focus: bool = True,
         k_factor: float = 1.0,
         aperture_param: str = "log",
+        group_of_image: Optional[Sequence[int]] = None,
     ) -> None:
         super().__init__()
         if num_images <= 0:
@@ -95,7 +99,15 @@ class LensParams(nn.Module):
         self.learn_aperture = bool(learn_aperture)
         self.learn_focus = bool(learn_focus)
         self.k_factor = float(k_factor)
-        raw_K = self._raw_from_K(self._full(init_K))
+        groups = torch.arange(self.num_images) if group_of_image is None else torch.as_tensor(group_of_image).long()
+        if groups.shape != (self.num_images,) or (groups < 0).any():
+            raise ValueError(f"group_of_image needs {self.num_images} non-negative group indices")
+        self.num_groups = int(groups.max()) + 1
+        # image -> group (a buffer: saved with the checkpoint, moved with the module)
+        self.register_buffer("group_of_image", groups.clone(), persistent=False)
+        init = self._full(init_K)
+        raw_K = self._raw_from_K(torch.stack([init[groups == g].mean() if bool((groups == g).any()) else init.mean()
+                                              for g in range(self.num_groups)]))
         raw_focus = inverse_softplus(self._full(init_focus_disparity))
         self._store("raw_K", raw_K, self.learn_aperture)
         self._store("raw_focus", raw_focus, self.learn_focus)
@@ -124,8 +136,10 @@ class LensParams(nn.Module):
 
     # ----------------------------------------------------------------------------------------------
     def K(self, image_index: Tensor | int | None = None) -> Tensor:
-        """Aperture slope K (pixels per unit disparity) of the given images ((M,) or all (N,))."""
-        raw = self.raw_K if image_index is None else self.raw_K[image_index]
+        """Aperture slope K (pixels per unit disparity) of the given images ((M,) or all (N,)): their
+        groups' K."""
+        groups = self.group_of_image if image_index is None else self.group_of_image[image_index]
+        raw = self.raw_K[groups]
         values = torch.exp(raw) if self.aperture_param == "log" else F.softplus(raw)
         return values * self.k_factor
 
@@ -141,7 +155,8 @@ class LensParams(nn.Module):
         A frozen parameter is never changed: values given for it are ignored.
         """
         if K is not None and self.learn_aperture:
-            self.raw_K[image_index] = self._raw_from_K(K.to(self.raw_K))
+            # an image's K is its group's: the last value given for a group wins
+            self.raw_K[self.group_of_image[image_index]] = self._raw_from_K(K.to(self.raw_K))
         if focus_disparity is not None and self.learn_focus:
             self.raw_focus[image_index] = inverse_softplus(focus_disparity.to(self.raw_focus))
 
@@ -152,7 +167,8 @@ class LensParams(nn.Module):
     def extra_repr(self) -> str:
         return (
             f"num_images={self.num_images}, learn_aperture={self.learn_aperture}, "
-            f"learn_focus={self.learn_focus}, k_factor={self.k_factor}, aperture_param={self.aperture_param}"
+            f"learn_focus={self.learn_focus}, k_factor={self.k_factor}, aperture_param={self.aperture_param}, "
+            f"num_groups={self.num_groups}"
         )
 
 

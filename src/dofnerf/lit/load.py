@@ -38,14 +38,15 @@ def load_run(run_dir: str | Path, checkpoint: Optional[str | Path] = None, devic
     """(cfg, scene, module) of a run, the module's weights from its last checkpoint, in eval mode."""
     from dofnerf.data.from_config import load_scene_from_config
     from dofnerf.lit.module import DofNerfModule
-    from dofnerf.lit.run import check_checkpoint, scene_info_for
+    from dofnerf.lit.run import check_checkpoint, lens_group_of_image, scene_info_for
 
     cfg = run_config(run_dir)
     scene = load_scene_from_config(cfg.data)
     path = Path(checkpoint) if checkpoint else best_checkpoint(run_dir)
     check_checkpoint(str(path))
     plain = plain_config(cfg, skip=("hydra", "run_name"))
-    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
+    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images,
+                           lens_group_of_image=lens_group_of_image(cfg, scene))
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     missing, unexpected = module.load_state_dict(ckpt["state_dict"], strict=False)
     if unexpected or [m for m in missing if not m.endswith("lens_initialised")]:

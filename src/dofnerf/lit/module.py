@@ -20,14 +20,7 @@ from torch import Tensor
 from dofnerf.api import Backbone, RenderOutput, SceneInfo
 from dofnerf.config import instantiate
 from dofnerf.dof.head import ScatterHead, k_factor_for_units, lens_disparity
-from dofnerf.dof.init import (
-    candidate_grid,
-    grid_search_lens,
-    pair_max_radius,
-    prefer_in_focus,
-    refined_focus_candidates,
-    refined_K_candidates,
-)
+from dofnerf.dof.init import pair_max_radius
 from dofnerf.dof.lens import LensParams
 from dofnerf.dof.schedule import JOINT, PRETRAIN, field_base_lr, joint_step, lr_at, phase_at
 from dofnerf.errors import DofnerfError
@@ -123,9 +116,12 @@ class DofNerfModule(L.LightningModule):
         scene_info: passed to the backbone's constructor.
         num_images: number of images (lens parameters are per image).
         identity: the run's ``{"config_hash", "config"}``, saved in checkpoints.
+        lens_group_of_image: (num_images,) lens group of every image (images of a group share K; see
+            :mod:`dofnerf.dof.estimate`); None: one group per image.
     """
 
-    def __init__(self, cfg: dict, scene_info: SceneInfo, num_images: int, *, identity: Optional[dict] = None) -> None:
+    def __init__(self, cfg: dict, scene_info: SceneInfo, num_images: int, *, identity: Optional[dict] = None,
+                 lens_group_of_image: Optional[list[int]] = None) -> None:
         super().__init__()
         self.cfg = cfg
         # {"config_hash", "config"} of the run (lit/run.py): saved in every checkpoint, so that a resume
@@ -152,6 +148,7 @@ class DofNerfModule(L.LightningModule):
                 k_factor=k_factor_for_units(method["units"]),
                 # runs saved before the key existed were trained with softplus (their raw_K is softplus's)
                 aperture_param=str(lens_cfg.get("aperture_param", "softplus")),
+                group_of_image=lens_group_of_image,
             )
             self.head = ScatterHead(
                 gamma=float(method["gamma"]),
@@ -507,77 +504,63 @@ class DofNerfModule(L.LightningModule):
     # ------------------------------------------------------------------------------------------------
     @torch.no_grad()
     def initialise_lens(self) -> None:
-        """Start of the joint phase: per-image grid search of (K, focus) (lens.init=data), else keep
-        the constants. Runs once; the flag is saved in checkpoints."""
+        """Start of the joint phase: estimate K per lens group and focus per image from the pretrained
+        field (lens.init=data, :func:`dofnerf.dof.estimate.estimate_lenses`), else keep the constants.
+        Runs once; the flag is saved in checkpoints."""
         assert self.lens is not None
         self.lens_initialised.fill_(True)
         if self.cfg["lens"]["init"] != "data":
             return
         from dofnerf.data.rays import image_rays
+        from dofnerf.dof.estimate import ImageEvidence, estimate_lenses, summarise
 
         dm = self.datamodule
         scene = dm.scene
         P = int(self.cfg["train"]["patch_size"])
         P = min(P, scene.height, scene.width)
+        lens_cfg = self.cfg["lens"]
         gamma = float(self.cfg["method"]["gamma"])
         units = self.cfg["method"]["units"]
         chunk = int(self.cfg.get("eval", {}).get("chunk_rays", 8192))
-        tolerance = float(self.cfg["lens"].get("init_in_focus_tolerance", 0.0))
-        max_in_focus_radius = float(self.cfg["lens"].get("init_in_focus_max_radius_px", 0.0))
-        refine = bool(self.cfg["lens"].get("init_refine", False))
-        probe_patches = int(self.cfg["lens"].get("init_patches", 4))
-        report = {}
-        found_K, found_focus, ids = [], [], []
+        probe_patches = int(lens_cfg.get("init_patches", 4))
         was_training = self.backbone.training
         self.backbone.eval()
+        evidence = {}
+        anchors = _probe_anchors(scene.height, scene.width, P, count=probe_patches)
+        sel = torch.cat(
+            [(torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten() for y, x in anchors]
+        )
+        M = len(anchors)
         for index in scene.train_ids.tolist():
             rays = image_rays(scene, index)
-            anchors = _probe_anchors(scene.height, scene.width, P, count=probe_patches)
-            sel = torch.cat(
-                [
-                    (torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten()
-                    for y, x in anchors
-                ]
-            )
             out = self.backbone.render_rays_chunked(rays[sel].to(self.device), chunk=chunk)
-            M = len(anchors)
-            sharp = out.rgb.reshape(M, P, P, 3).float().cpu()
             disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=self.scene_info.ndc_near)
-            disparity = disparity.reshape(M, P, P)
-            observed = torch.stack([scene.images[index, y : y + P, x : x + P] for y, x in anchors]).float()
-            # legacy units: the candidates are in legacy disparity units already (K / k_factor in set_values)
-            K_c, F_c = candidate_grid(disparity, P)
-            _, _, table = grid_search_lens(sharp, disparity, observed, K_c, F_c, gamma=gamma)
-            sharp_mse = float(table[0].min())  # K_c[0] == 0: the unblurred field
-            best_K, best_focus = prefer_in_focus(table, K_c, F_c, tolerance=tolerance)
-            best_mse = float(table.min())
-            if refine and best_K > 0:
-                # second pass: a finer (K, focus) grid around the first pass's best
-                K_fine = refined_K_candidates(best_K)
-                F_fine = refined_focus_candidates(best_focus, F_c)
-                best_K, best_focus, fine = grid_search_lens(sharp, disparity, observed, K_fine, F_fine, gamma=gamma)
-                best_mse = float(fine.min())  # the chosen pair's MSE
-            best_radius = float((best_K * (disparity - best_focus)).abs().max())
-            if best_K > 0 and best_radius < max_in_focus_radius:
-                best_K = 0.0  # a blur under a pixel smooths the field's noise; it is not defocus
-            ids.append(index)
-            found_K.append(best_K)
-            found_focus.append(best_focus)
-            report[int(index)] = {"K": best_K, "focus_disparity": best_focus, "mse": best_mse, "mse_sharp": sharp_mse,
-                                  "best_blur_max_radius_px": best_radius}
+            evidence[int(index)] = ImageEvidence(
+                sharp=out.rgb.reshape(M, P, P, 3).float().cpu(),
+                disparity=disparity.reshape(M, P, P),
+                observed=torch.stack([scene.images[index, y : y + P, x : x + P] for y, x in anchors]).float(),
+            )
         self.backbone.train(was_training)
+        groups = {i: int(self.lens.group_of_image[i]) for i in evidence}
+        estimates = estimate_lenses(
+            evidence, groups, gamma=gamma, patch_size=P,
+            in_focus_max_radius_px=float(lens_cfg.get("init_in_focus_max_radius_px", 0.0)),
+            in_focus_tolerance=float(lens_cfg.get("init_in_focus_tolerance", 0.0)),
+            refine=bool(lens_cfg.get("init_refine", False)),
+        )
+        ids = sorted(estimates)
         index_t = torch.tensor(ids, device=self.lens.raw_K.device)
         self.lens.set_values(
             index_t,
-            K=torch.tensor(found_K, device=index_t.device),
-            focus_disparity=torch.tensor(found_focus, device=index_t.device),
+            K=torch.tensor([estimates[i].K for i in ids], device=index_t.device),
+            focus_disparity=torch.tensor([estimates[i].focus_disparity for i in ids], device=index_t.device),
         )
-        self.lens_init_report = report
-        in_focus = sum(1 for K in found_K if K == 0.0)
-        blurred = sorted(K for K in found_K if K > 0.0)
-        median = f"{blurred[len(blurred) // 2]:.3g}" if blurred else "-"
-        print(f"lens init: {len(found_K)} training images searched; {in_focus} in focus (K = 0), "
-              f"median K of the others {median} (working units)", flush=True)
+        self.lens_init_report = {
+            int(i): {"K": e.K, "focus_disparity": e.focus_disparity, "group": e.group, "mse": e.mse,
+                     "mse_sharp": e.mse_sharp, "best_blur_max_radius_px": e.max_radius_px, "in_focus": e.in_focus}
+            for i, e in estimates.items()
+        }
+        print(f"lens init: {len(ids)} training images searched; {summarise(estimates)} (working units)", flush=True)
 
     # checkpoint extras ----------------------------------------------------------------------------
     def on_save_checkpoint(self, checkpoint: dict) -> None:

@@ -33,6 +33,7 @@ from dofnerf.config import (
     plain_config,
     validate_train_config,
 )
+from dofnerf.dof.recovery import image_recovery, recovery_summary
 from dofnerf.errors import ConfigError, DofnerfError
 from dofnerf.io import atomic_write_json, write_png
 
@@ -131,6 +132,17 @@ def save_config_copy(cfg: DictConfig, run_dir: Path) -> None:
     plain = plain_config(cfg)
     plain["run_name"] = str(cfg.run_name)
     atomic_write_text(path, OmegaConf.to_yaml(OmegaConf.create(plain)))
+
+
+def lens_group_of_image(cfg, scene) -> Optional[list[int]]:
+    """The lens group of every image of ``scene`` under ``lens.groups`` (runs saved before the key
+    existed used one K per image)."""
+    from dofnerf.dof.estimate import lens_groups
+
+    if not cfg.method.dof:
+        return None
+    mode = str(cfg.lens.get("groups", "image"))
+    return lens_groups(scene.kinds, mode)[0]
 
 
 def find_resume_checkpoint(cfg: DictConfig, run_dir: Path) -> Optional[str]:
@@ -270,8 +282,10 @@ def claim_run_folder(cfg: DictConfig, run_dir: Path, identity: dict) -> Optional
     return None
 
 
-def train_run(cfg: DictConfig) -> dict:
-    """Train (or resume), evaluate and write metrics.json; return the metrics dict."""
+def train_run(cfg: DictConfig, run_dir: Optional[Path] = None) -> dict:
+    """Train (or resume), evaluate and write metrics.json; return the metrics dict.
+
+    ``run_dir``: the run folder (default: Hydra's output folder, see :func:`resolve_run_dir`)."""
     import lightning as L
     from lightning.pytorch.callbacks import ModelCheckpoint
     from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
@@ -290,7 +304,7 @@ def train_run(cfg: DictConfig) -> dict:
     validate_train_config(cfg)
     set_threads(cfg)
     quiet_lightning()
-    run_dir = resolve_run_dir(cfg)
+    run_dir = resolve_run_dir(cfg) if run_dir is None else Path(run_dir)
     identity = run_identity(cfg)
     finished = claim_run_folder(cfg, run_dir, identity)
     if finished is not None:
@@ -323,7 +337,8 @@ def train_run(cfg: DictConfig) -> dict:
     )
     datamodule.setup()
     plain = plain_config(cfg)
-    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images, identity=identity)
+    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images, identity=identity,
+                           lens_group_of_image=lens_group_of_image(cfg, scene))
 
     ckpt_path = find_resume_checkpoint(cfg, run_dir)
     if ckpt_path is not None:
@@ -470,18 +485,18 @@ def lens_report(module, scene) -> Optional[dict]:
             "units": "dataset" if units == "physical" else "legacy",
         }
         row["focus_distance"] = 1.0 / row["focus_disparity"] if row["focus_disparity"] > 0 else None
+        if module.lens_init_report and int(index) in module.lens_init_report:
+            row["group"] = module.lens_init_report[int(index)].get("group")
+            row["init_in_focus"] = module.lens_init_report[int(index)].get("in_focus")
         if truth is not None and units == "physical":
             t = truth[index]
             row["K_true"] = t.K_px_per_disparity
             row["focus_disparity_true"] = t.focus_disparity
-            if t.K_px_per_disparity:
-                row["K_rel_error"] = abs(row["K"] - t.K_px_per_disparity) / abs(t.K_px_per_disparity)
-            if t.focus_disparity is not None:
-                row["focus_disparity_abs_error"] = abs(row["focus_disparity"] - t.focus_disparity)
+            row.update(image_recovery(K=row["K"], focus_disparity=row["focus_disparity"], K_true=t.K_px_per_disparity,
+                                      focus_disparity_true=t.focus_disparity,
+                                      disparity_range=_true_disparity_range(scene, index)))
         rows.append(row)
-    summary: dict[str, Any] = {}
-    errs = [r["K_rel_error"] for r in rows if r.get("K_rel_error") is not None]
-    summary["K_mean_rel_error"] = float(sum(errs) / len(errs)) if errs else None
+    summary: dict[str, Any] = recovery_summary(rows) if truth is not None and units == "physical" else {}
     fg = [r["focus_disparity"] for r in rows if r["kind"] == "f4_obj"]
     bg = [r["focus_disparity"] for r in rows if r["kind"] == "f4_bak"]
     # foreground-focused images focus nearer: larger focus disparity than every background-focused one
@@ -490,6 +505,18 @@ def lens_report(module, scene) -> Optional[dict]:
     summary["scatter_skipped_in_focus"] = module.scatter_skipped
     summary["in_focus_ray_steps"] = module.in_focus_ray_steps
     return {"per_image": rows, "summary": summary, "init": module.lens_init_report}
+
+
+def _true_disparity_range(scene, index: int) -> Optional[tuple[float, float]]:
+    """(1/z_max, 1/z_min) of image ``index``'s true depth map in dataset units, or None without one."""
+    depth = (scene.extras or {}).get("depth")
+    if depth is None:
+        return None
+    z = depth[index].double() / float(scene.scale)  # working -> dataset units
+    z = z[torch.isfinite(z) & (z > 0)]
+    if z.numel() == 0:
+        return None
+    return float(1.0 / z.max()), float(1.0 / z.min())
 
 
 def timing_report(module) -> dict:

@@ -1,7 +1,8 @@
 # Table 6, row "ours (aperture and focus learnable)". Also the default of DoF-NeRF.
 learn_aperture: true
 learn_focus: true
-init: data              # data: per-image grid search at the start of the joint phase | constant
+init: data              # data: grid search on the pretrained field at the start of the joint phase | constant
+groups: auto            # images that share one K: aperture (f4_obj + f4_bak, f11 apart) | image (one K per image, the paper) | all | auto (aperture when the layout says it, else image)
 init_in_focus_tolerance: 0.02  # data init: K = 0 when the unblurred field's MSE is within this (relative) of the best blur; 0 = off
 init_in_focus_max_radius_px: 0.0  # data init: also K = 0 when the best blur's largest radius over the probed patches is below this (px); 0 = off
 init_refine: true       # data init: a second, finer K ladder around the first pass's best

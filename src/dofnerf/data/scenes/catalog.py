@@ -66,6 +66,9 @@ class SceneSpec:
         lens_samples: default rays per out-of-focus pixel.
         aa_samples: default rays per pixel of the all-in-focus images.
         background: linear radiance where no surface is hit.
+        coc_sample_ladder: ``(radius_px, rays)`` rungs: blurred pixels whose CoC radius is at most a
+            rung's radius get that many rays instead of ``lens_samples`` (empty: all get ``lens_samples``;
+            see :func:`~dofnerf.data.scenes.thinlens.render_adaptive`).
     """
 
     name: str
@@ -78,20 +81,21 @@ class SceneSpec:
     lens_samples: int = 256
     aa_samples: int = 64
     background: Vec3 = (0.0, 0.0, 0.0)
+    coc_sample_ladder: tuple[tuple[float, int], ...] = ()
     extras: dict = field(default_factory=dict, compare=False)
 
 
-def _card(centre: tuple[float, float, float], width: float, height: float, texture: str | None, **kw) -> Quad:
+def card(centre: tuple[float, float, float], width: float, height: float, texture: str | None, **kw) -> Quad:
     """Fronto-parallel quad centred at ``centre`` (z negative: in front of the cameras)."""
     cx, cy, cz = centre
     return Quad((cx - width / 2, cy - height / 2, cz), (width, 0.0, 0.0), (0.0, height, 0.0), texture, **kw)
 
 
-def _wall(z: float, texture: str | None, aspect: float = 4 / 3, margin: float = 1.0, **kw) -> Quad:
+def wall(z: float, texture: str | None, aspect: float = 4 / 3, margin: float = 1.0, **kw) -> Quad:
     """A backdrop at depth ``z`` large enough to fill every view (with lens offsets)."""
     half_w = z * math.tan(math.radians(HORIZONTAL_FOV_DEG) / 2) + margin
     half_h = max(half_w / aspect, half_w * 0.75)
-    return _card((0.0, 0.0, -z), 2 * half_w, 2 * half_h, texture, **kw)
+    return card((0.0, 0.0, -z), 2 * half_w, 2 * half_h, texture, **kw)
 
 
 def _cards() -> SceneSpec:
@@ -99,11 +103,11 @@ def _cards() -> SceneSpec:
         name="cards",
         description="layered cut-out cards (z=2, 2.2, 3.5) before a photo wall (z=6); ~6 px blur off focus",
         primitives=(
-            _card((-0.42, -0.08, -2.0), 0.72, 0.72, "astronaut", mask="disk"),
-            _card((0.42, -0.32, -2.2), 0.80, 0.656, "chelsea", mask="horse"),
-            _card((0.55, 0.45, -3.5), 1.3, 1.3, "rocket", mask="flower"),
-            _card((-1.1, 0.55, -3.5), 1.0, 0.75, "colorwheel"),
-            _wall(6.0, "coffee", aspect=1.5),
+            card((-0.42, -0.08, -2.0), 0.72, 0.72, "astronaut", mask="disk"),
+            card((0.42, -0.32, -2.2), 0.80, 0.656, "chelsea", mask="horse"),
+            card((0.55, 0.45, -3.5), 1.3, 1.3, "rocket", mask="flower"),
+            card((-1.1, 0.55, -3.5), 1.0, 0.75, "colorwheel"),
+            wall(6.0, "coffee", aspect=1.5),
         ),
         aperture_diameter=aperture_for_k(18.0),
         focus_obj=2.0,
@@ -120,8 +124,8 @@ def _floor() -> SceneSpec:
             Quad((-4.0, floor_y, -1.0), (8.0, 0.0, 0.0), (0.0, 0.0, -13.0), "brick", crop=(0.0, 0.0, 1.0, 1.0)),
             Sphere((-0.45, floor_y + 0.42, -3.0), 0.42, "colorwheel", highlight=1.5),
             Sphere((0.9, floor_y + 0.65, -5.5), 0.65, "immunohistochemistry", highlight=1.0),
-            _card((-0.2, floor_y + 0.8, -8.0), 1.6, 1.6, "astronaut"),
-            _wall(14.0, "gravel", margin=2.0),
+            card((-0.2, floor_y + 0.8, -8.0), 1.6, 1.6, "astronaut"),
+            wall(14.0, "gravel", margin=2.0),
         ),
         aperture_diameter=aperture_for_k(14.0),
         focus_obj=3.0,
@@ -134,11 +138,11 @@ def _deep() -> SceneSpec:
         name="deep",
         description="wide depth range z=1.2..30: cards at 1.2, 2.5, 12, a sphere at 6, photo at 30",
         primitives=(
-            _card((-0.22, -0.12, -1.2), 0.32, 0.32, "immunohistochemistry", mask="disk"),
-            _card((0.55, 0.15, -2.5), 0.8, 0.6, "chelsea"),
+            card((-0.22, -0.12, -1.2), 0.32, 0.32, "immunohistochemistry", mask="disk"),
+            card((0.55, 0.15, -2.5), 0.8, 0.6, "chelsea"),
             Sphere((-0.9, 0.4, -6.0), 0.9, "colorwheel", highlight=1.0),
-            _card((2.0, -2.2, -12.0), 3.2, 3.2, "rocket", mask="flower"),
-            _wall(30.0, "camera", aspect=1.0, margin=3.0),
+            card((2.0, -2.2, -12.0), 3.2, 3.2, "rocket", mask="flower"),
+            wall(30.0, "camera", aspect=1.0, margin=3.0),
         ),
         aperture_diameter=aperture_for_k(8.0),
         focus_obj=1.2,
@@ -156,8 +160,8 @@ def _highlights() -> SceneSpec:
             Sphere((-0.45, -0.1, -2.2), 0.3, None, color=dark, highlight=8.0, highlight_sharpness=120.0),
             Sphere((0.35, 0.25, -2.6), 0.28, None, color=(0.08, 0.02, 0.02), highlight=8.0, highlight_sharpness=120.0),
             Sphere((0.6, -0.4, -3.0), 0.35, None, color=(0.02, 0.04, 0.08), highlight=8.0, highlight_sharpness=120.0),
-            _card((-0.9, 0.5, -3.0), 0.6, 0.6, "moon", mask="disk", gain=1.5),
-            _wall(7.0, "hubble_deep_field", aspect=1.147, gain=3.0),
+            card((-0.9, 0.5, -3.0), 0.6, 0.6, "moon", mask="disk", gain=1.5),
+            wall(7.0, "hubble_deep_field", aspect=1.147, gain=3.0),
         ),
         aperture_diameter=aperture_for_k(14.0),
         focus_obj=2.5,
@@ -171,10 +175,10 @@ def _flat() -> SceneSpec:
         name="flat",
         description="nearly planar (z=5..5.5): cards on a wall; CoC at most 0.25 px, defocus barely matters",
         primitives=(
-            _card((-0.8, 0.2, -5.0), 1.4, 1.4, "astronaut", mask="disk"),
-            _card((0.9, -0.3, -5.15), 1.6, 1.07, "coffee"),
-            _card((0.1, 0.9, -5.3), 1.5, 1.0, "chelsea", mask="flower"),
-            _wall(5.5, "brick", aspect=1.0, margin=1.5),
+            card((-0.8, 0.2, -5.0), 1.4, 1.4, "astronaut", mask="disk"),
+            card((0.9, -0.3, -5.15), 1.6, 1.07, "coffee"),
+            card((0.1, 0.9, -5.3), 1.5, 1.0, "chelsea", mask="flower"),
+            wall(5.5, "brick", aspect=1.0, margin=1.5),
         ),
         aperture_diameter=aperture_for_k(14.0),
         focus_obj=5.0,
@@ -191,12 +195,12 @@ def _hard() -> SceneSpec:
         z = 6.0 + 4.0 * ((k * 0.618034) % 1.0)
         x, y = radius * math.cos(angle) * z / 4.0, 0.7 * radius * math.sin(angle) * z / 4.0
         color = ((1.0, 0.85, 0.6), (0.6, 0.8, 1.0), (1.0, 1.0, 1.0))[k % 3]
-        spots.append(_card((x, y, -z), 0.024 * z, 0.024 * z, None, color=color, gain=20.0, mask="disk"))
+        spots.append(card((x, y, -z), 0.024 * z, 0.024 * z, None, color=color, gain=20.0, mask="disk"))
     return SceneSpec(
         name="hard",
         description="black void, tiny 20x-white lights (z=6..10), coins card at z=1.5; blur up to 13.6 px",
         primitives=(
-            _card((-0.25, -0.2, -1.5), 0.6, 0.47, "coins"),
+            card((-0.25, -0.2, -1.5), 0.6, 0.47, "coins"),
             Sphere((0.5, 0.25, -4.0), 0.35, None, color=(0.02, 0.02, 0.02), highlight=15.0, highlight_sharpness=200.0),
             *spots,
         ),
@@ -213,10 +217,24 @@ SCENE_NAMES: tuple[str, ...] = tuple(_BUILDERS)
 """Names of the built-in scenes (``cards`` is the default)."""
 
 
+def is_builtin_scene(name: str) -> bool:
+    """Whether ``name`` is a named built-in scene or a member of the procedural family (``proc-<seed>``)."""
+    from dofnerf.data.scenes.procedural import procedural_seed
+
+    return name in _BUILDERS or procedural_seed(str(name)) is not None
+
+
 def get_scene_spec(name: str) -> SceneSpec:
-    """The named scene; ConfigError listing the known names for an unknown one."""
+    """The named scene, or the procedural scene ``proc-<seed>``; ConfigError listing the known names
+    for an unknown one."""
+    from dofnerf.data.scenes.procedural import procedural_seed, procedural_spec
+
+    seed = procedural_seed(str(name))
+    if seed is not None:
+        return procedural_spec(seed)
     if name not in _BUILDERS:
-        raise ConfigError(f"name={name!r} is not a built-in scene; known scenes: {', '.join(SCENE_NAMES)}")
+        raise ConfigError(f"name={name!r} is not a built-in scene; known scenes: {', '.join(SCENE_NAMES)}, "
+                          "or proc-<seed> (the procedural family)")
     return _BUILDERS[name]()
 
 

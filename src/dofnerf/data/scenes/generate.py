@@ -179,7 +179,8 @@ def generate_scene(
             elif protocol == "synthetic":
                 continue
             else:
-                linear, frac = render_adaptive(compiled, camera, lens, lens_samples, image_seed)
+                linear, frac = render_adaptive(compiled, camera, lens, lens_samples, image_seed,
+                                               coc_sample_ladder=spec.coc_sample_ladder)
                 refined.append(frac)
             _write_image(out_dir, kind, index, linear, factor)
             entries.append(_lens_entry(index, kind, focal, lens, "images"))
@@ -314,7 +315,7 @@ def render_contact_sheet(out_png: str | os.PathLike, names: Optional[list[str]] 
         tiles = [render(compiled, camera, None, spec.aa_samples, base)]
         for k, focus in ((1, spec.focus_obj), (2, spec.focus_bak)):
             tiles.append(render_adaptive(compiled, camera, ThinLens(spec.aperture_diameter, focus),
-                                         spec.lens_samples, base + k)[0])
+                                         spec.lens_samples, base + k, coc_sample_ladder=spec.coc_sample_ladder)[0])
         srgb = [linear_to_srgb(t.double()) for t in tiles]
         disp = 1.0 / render_depth(compiled, camera).double()
         disp = (disp - disp.min()) / max(float(disp.max() - disp.min()), 1e-12)

@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Sequence
 
 import numpy as np
 import torch
@@ -236,32 +237,44 @@ def render_adaptive(
     seed: int,
     pilot_samples: int = PILOT_SAMPLES,
     in_focus_coc_px: float = IN_FOCUS_COC_PX,
+    coc_sample_ladder: Sequence[tuple[float, int]] = (),
 ) -> tuple[Tensor, float]:
     """Adaptive render: a ``pilot_samples`` pass classifies pixels; those in focus (see
     :data:`IN_FOCUS_COC_PX`) get :data:`IN_FOCUS_SAMPLES` fresh rays, the others ``samples``.
+
+    ``coc_sample_ladder``: optional ``(radius_px, rays)`` rungs in increasing radius; a blurred pixel
+    whose largest pilot CoC radius (dilated like the mask) is at most a rung's radius gets that rung's
+    rays instead of ``samples`` (a small disc needs fewer rays than a large one for the same noise).
+    Empty (the default): every blurred pixel gets ``samples``.
 
     The pilot only classifies; every pixel's value comes from one fresh stratified set, so it is an
     unbiased estimate. With ``samples <= pilot_samples`` this is :func:`render`.
 
     Returns:
-        (H, W, 3) float32 linear radiance, and the fraction of pixels that were re-rendered.
+        (H, W, 3) float32 linear radiance, and the fraction of pixels that got ``samples`` rays.
     """
     if samples <= pilot_samples:
         return render(scene, camera, lens, samples, seed), 0.0
     _, max_coc = render(scene, camera, lens, pilot_samples, seed, return_max_coc=True)
-    blurred = (max_coc > in_focus_coc_px).float()[None, None]
     # a pixel whose pilot rays just missed a blurred occluder sits next to pixels whose rays hit it
     width = 2 * BLUR_MASK_DILATION_PX + 1
-    blurred = torch.nn.functional.max_pool2d(blurred, width, stride=1, padding=BLUR_MASK_DILATION_PX)
-    blurred = blurred[0, 0].reshape(-1) > 0
-    flat = torch.empty((blurred.numel(), 3), dtype=torch.float32)
-    sharp_ids = (~blurred).nonzero().squeeze(1)
-    blurred_ids = blurred.nonzero().squeeze(1)
+    coc = torch.nn.functional.max_pool2d(max_coc[None, None], width, stride=1, padding=BLUR_MASK_DILATION_PX)
+    coc = coc[0, 0].reshape(-1)
+    flat = torch.empty((coc.numel(), 3), dtype=torch.float32)
+    sharp_ids = (coc <= in_focus_coc_px).nonzero().squeeze(1)
     if sharp_ids.numel():
         flat[sharp_ids] = render(scene, camera, lens, min(samples, IN_FOCUS_SAMPLES), seed + 7_919, pixel_ids=sharp_ids)
+    lower = in_focus_coc_px
+    for rung, (radius_px, rays) in enumerate(coc_sample_ladder, start=1):
+        ids = ((coc > lower) & (coc <= radius_px)).nonzero().squeeze(1)
+        if ids.numel():
+            flat[ids] = render(scene, camera, lens, min(samples, int(rays)), seed + 15_838 + 7_919 * rung,
+                               pixel_ids=ids)
+        lower = max(lower, float(radius_px))
+    blurred_ids = (coc > lower).nonzero().squeeze(1)
     if blurred_ids.numel():
         flat[blurred_ids] = render(scene, camera, lens, samples, seed + 15_838, pixel_ids=blurred_ids)
-    frac = float(blurred_ids.numel()) / float(blurred.numel())
+    frac = float(blurred_ids.numel()) / float(coc.numel())
     return flat.reshape(camera.height, camera.width, 3), frac
 
 

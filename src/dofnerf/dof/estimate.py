@@ -1,0 +1,248 @@
+"""Lens estimation from the pretrained field: one aperture per lens group, one focus per image.
+
+At the start of the joint phase every training image's patches are rendered by the field (sharp, with
+their disparity) and compared with the observed patches blurred by candidate lenses
+(:func:`dofnerf.dof.init.grid_search_lens` gives one MSE table per image over (K, focus) candidates).
+
+Images taken with the same aperture setting share one K (thin lens: K = f_px D / 2 depends on the
+aperture and the focal length, not on the focus): a *lens group*. The group's K is the one that
+explains all its images best, each with its own best focus:
+
+    score_g(K) = sum_{i in g} min_F table_i(K, F) / min_F table_i(0, F)
+
+(relative MSE, so every image counts alike whatever its texture). Pooling matters because the field
+after pretraining is an average of sharp and blurred views: an image whose blurred region is small
+(a background-focused photo with a small blurred foreground) is explained almost as well unblurred, so
+its own table hardly tells its aperture, while images of the same group that are blurred over large
+regions tell it clearly. The focus of each image is then the best one at the group's K, which is
+well determined: with a large K a focus on the wrong side of the scene blurs the sharp region.
+
+In focus: a group is taken as in focus (K = 0) when the blur it would give is under a pixel: the
+median over its images of the largest radius K |d - d_F| over the probed disparities is below
+``in_focus_max_radius_px``. A circle of confusion under a pixel is in focus in the ordinary sense,
+and the best blur of a field that is only noisy (trained on sharp images) is that small, while a
+shallow depth of field that matters is larger.
+
+With one group per image (``lens.groups=image``) this is the paper's per-image parametrisation with a
+data-driven start.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Mapping, Optional, Sequence
+
+import torch
+from torch import Tensor
+
+from dofnerf.dof.init import (
+    MAX_RADIUS_FRACTION_OF_PATCH,
+    MIN_DISPARITY_RANGE,
+    MIN_FOCUS_DISPARITY_CANDIDATE,
+    grid_search_lens,
+    refined_focus_candidates,
+    refined_K_candidates,
+)
+
+#: How images are put into lens groups (``lens.groups``).
+GROUP_MODES = ("auto", "aperture", "image", "all")
+#: Aperture setting of each capture kind of the triplet layout: f4_obj and f4_bak are taken with the
+#: same f-number (only the focus differs), f11 is the all-in-focus capture.
+APERTURE_OF_KIND = {"f4_obj": "f4", "f4_bak": "f4", "f11": "f11"}
+#: Quantiles of an image's rendered disparity that bound the radius it can get (robust to a few
+#: stray disparities at occlusion edges and in empty space).
+RADIUS_DISPARITY_QUANTILES = (0.01, 0.99)
+#: K candidates of the coarse pass (0 and a ladder of doublings) and focus candidates per image.
+NUM_K_CANDIDATES = 10
+NUM_FOCUS_CANDIDATES = 11
+#: Smallest MSE a relative score divides by: guards a perfectly explained image (MSE 0).
+MIN_REFERENCE_MSE = 1e-12
+
+
+def lens_groups(kinds: Sequence[str], mode: str) -> tuple[list[int], list[str]]:
+    """Group index of every image and the group names.
+
+    Args:
+        kinds: per image, its capture kind (``f11``, ``f4_obj``, ``f4_bak``, or any other name).
+        mode: ``aperture`` (one group per aperture setting: f4_obj and f4_bak together, f11 apart,
+            any other kind its own), ``image`` (one group per image: the paper), ``all`` (one group),
+            ``auto`` (``aperture`` when the kinds say the aperture, as the triplet layout does, else
+            ``image``).
+    Returns:
+        (group index per image, group names).
+    """
+    if mode not in GROUP_MODES:
+        raise ValueError(f"lens groups mode must be one of {', '.join(GROUP_MODES)}, got {mode!r}")
+    if mode == "auto":
+        mode = "aperture" if any(k in ("f4_obj", "f4_bak") for k in kinds) else "image"
+    if mode == "image":
+        return list(range(len(kinds))), [f"image{i}" for i in range(len(kinds))]
+    if mode == "all":
+        return [0] * len(kinds), ["all"]
+    names: list[str] = []
+    index = []
+    for kind in kinds:
+        name = APERTURE_OF_KIND.get(kind, kind)
+        if name not in names:
+            names.append(name)
+        index.append(names.index(name))
+    return index, names
+
+
+@dataclass
+class ImageEvidence:
+    """What the search sees of one image: rendered patches, their disparity and the observed patches.
+
+    Attributes:
+        sharp: (M, P, P, 3) patches rendered by the field (no scatter).
+        disparity: (M, P, P) their disparity in the lens model's units.
+        observed: (M, P, P, 3) the training image at the same places.
+    """
+
+    sharp: Tensor
+    disparity: Tensor
+    observed: Tensor
+
+
+@dataclass
+class LensEstimate:
+    """The estimate of one image: K (its group's), focus disparity, and the search's evidence."""
+
+    K: float
+    focus_disparity: float
+    group: int
+    mse: float                 # MSE of the chosen lens over the probed patches
+    mse_sharp: float           # MSE of the unblurred field
+    max_radius_px: float       # largest |radius| of the chosen lens over the image's probed disparities
+    in_focus: bool             # the group was taken as in focus (K = 0)
+
+
+def disparity_span(disparities: Sequence[Tensor]) -> float:
+    """Robust disparity range (1% .. 99% quantiles) of a set of images' rendered disparities, at least
+    :data:`MIN_DISPARITY_RANGE`."""
+    flat = torch.cat([d.detach().flatten().float() for d in disparities])
+    lo, hi = torch.quantile(flat, RADIUS_DISPARITY_QUANTILES[0]), torch.quantile(flat, RADIUS_DISPARITY_QUANTILES[1])
+    return max(float(hi - lo), MIN_DISPARITY_RANGE)
+
+
+def K_ladder(span: float, patch_size: int, count: int = NUM_K_CANDIDATES) -> Tensor:
+    """0 and ``count - 1`` doublings up to the K whose largest radius over ``span`` is
+    MAX_RADIUS_FRACTION_OF_PATCH of the patch. (count,) float32."""
+    k_max = MAX_RADIUS_FRACTION_OF_PATCH * patch_size / span
+    ladder = k_max * torch.pow(2.0, -torch.arange(count - 1, dtype=torch.float32).flip(0))
+    return torch.cat([torch.zeros(1), ladder])
+
+
+def focus_candidates(disparity: Tensor, count: int = NUM_FOCUS_CANDIDATES) -> Tensor:
+    """Quantiles of one image's rendered disparity (count,), each >= MIN_FOCUS_DISPARITY_CANDIDATE."""
+    flat = disparity.detach().flatten().float()
+    return torch.quantile(flat, torch.linspace(0.0, 1.0, count)).clamp_min(MIN_FOCUS_DISPARITY_CANDIDATE)
+
+
+def max_radius(disparity: Tensor, K: float, focus_disparity: float) -> float:
+    """Largest |K (d - d_F)| over the robust range of ``disparity`` (pixels)."""
+    flat = disparity.detach().flatten().float()
+    lo = float(torch.quantile(flat, RADIUS_DISPARITY_QUANTILES[0]))
+    hi = float(torch.quantile(flat, RADIUS_DISPARITY_QUANTILES[1]))
+    return abs(K) * max(abs(hi - focus_disparity), abs(focus_disparity - lo))
+
+
+def group_scores(tables: Sequence[Tensor]) -> Tensor:
+    """score(K) = sum_i min_F table_i(K, F) / min_F table_i(row 0): (A,) from tables (A, B_i) that share
+    their K rows (row 0 is K = 0)."""
+    total = torch.zeros(tables[0].shape[0], dtype=torch.float64)
+    for table in tables:
+        per_K = table.min(dim=1).values.double()
+        total += per_K / max(float(per_K[0]), MIN_REFERENCE_MSE)
+    return total
+
+
+def estimate_lenses(
+    evidence: Mapping[int, ImageEvidence],
+    groups: Mapping[int, int],
+    *,
+    gamma: float,
+    patch_size: int,
+    in_focus_max_radius_px: float,
+    in_focus_tolerance: float = 0.0,
+    refine: bool = True,
+) -> dict[int, LensEstimate]:
+    """K per lens group and focus per image (see the module docstring).
+
+    Args:
+        evidence: image index -> its patches.
+        groups: image index -> lens group index (images of a group share K).
+        gamma: the scatter's gamma.
+        patch_size: probed patch side (sets the K ladder's top).
+        in_focus_max_radius_px: a group whose median largest radius is below this is in focus (K = 0);
+            0 turns the rule off.
+        in_focus_tolerance: also in focus when the best blur improves the group's relative MSE by
+            less than this fraction (0: off).
+        refine: a second pass on a finer (K, focus) grid around the first pass's best.
+    Returns:
+        image index -> :class:`LensEstimate`.
+    """
+    members: dict[int, list[int]] = {}
+    for index in evidence:
+        members.setdefault(int(groups[index]), []).append(int(index))
+    out: dict[int, LensEstimate] = {}
+    for group, images in sorted(members.items()):
+        span = disparity_span([evidence[i].disparity for i in images])
+        K_c = K_ladder(span, patch_size)
+        F_c = {i: focus_candidates(evidence[i].disparity) for i in images}
+        tables = {}
+        for i in images:
+            e = evidence[i]
+            _, _, tables[i] = grid_search_lens(e.sharp, e.disparity, e.observed, K_c, F_c[i], gamma=gamma)
+        mse_sharp = {i: float(tables[i][0].min()) for i in images}
+        coarse_scores = group_scores([tables[i] for i in images])
+        best_row = int(torch.argmin(coarse_scores))
+        relative_gain = 1.0 - float(coarse_scores[best_row]) / max(float(coarse_scores[0]), MIN_REFERENCE_MSE)
+        K = float(K_c[best_row])
+        focus = {i: float(F_c[i][int(torch.argmin(tables[i][best_row]))]) for i in images}
+        mse = {i: float(tables[i][best_row].min()) for i in images}
+        if refine and K > 0:
+            K_fine = refined_K_candidates(K)
+            fine = {}
+            F_fine = {}
+            for i in images:
+                e = evidence[i]
+                F_fine[i] = refined_focus_candidates(focus[i], F_c[i])
+                _, _, fine[i] = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, F_fine[i], gamma=gamma)
+            # the fine tables have no K = 0 row: score relative to the unblurred MSE of the coarse pass
+            scores = torch.zeros(K_fine.numel(), dtype=torch.float64)
+            for i in images:
+                scores += fine[i].min(dim=1).values.double() / max(mse_sharp[i], MIN_REFERENCE_MSE)
+            row = int(torch.argmin(scores))
+            K = float(K_fine[row])
+            focus = {i: float(F_fine[i][int(torch.argmin(fine[i][row]))]) for i in images}
+            mse = {i: float(fine[i][row].min()) for i in images}
+        radii = {i: max_radius(evidence[i].disparity, K, focus[i]) for i in images}
+        median_radius = float(torch.tensor(sorted(radii.values())).median())
+        in_focus = (K == 0.0 or (in_focus_max_radius_px > 0 and median_radius < in_focus_max_radius_px)
+                    or (in_focus_tolerance > 0 and relative_gain < in_focus_tolerance))
+        for i in images:
+            out[i] = LensEstimate(
+                K=0.0 if in_focus else K,
+                focus_disparity=focus[i],
+                group=group,
+                mse=mse_sharp[i] if in_focus else mse[i],
+                mse_sharp=mse_sharp[i],
+                max_radius_px=0.0 if in_focus else radii[i],
+                in_focus=in_focus,
+            )
+    return out
+
+
+def summarise(estimates: Mapping[int, LensEstimate], group_names: Optional[Sequence[str]] = None) -> str:
+    """One line per group: its images, K (working units), whether in focus, median largest radius."""
+    lines = []
+    by_group: dict[int, list[LensEstimate]] = {}
+    for e in estimates.values():
+        by_group.setdefault(e.group, []).append(e)
+    for group, items in sorted(by_group.items()):
+        name = group_names[group] if group_names is not None and group < len(group_names) else f"group {group}"
+        radii = sorted(e.max_radius_px for e in items)
+        state = "in focus (K = 0)" if items[0].in_focus else f"K {items[0].K:.3g}, median largest radius {radii[len(radii) // 2]:.2f} px"
+        lines.append(f"{name}: {len(items)} image(s), {state}")
+    return "; ".join(lines)

@@ -1,0 +1,139 @@
+"""Lens estimation with lens groups on patches of known truth: shared K, per-image focus, in-focus groups,
+and the case the per-image search gets wrong (an image whose blurred region is small)."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from dofnerf.dof.estimate import (
+    ImageEvidence,
+    K_ladder,
+    estimate_lenses,
+    group_scores,
+    lens_groups,
+    max_radius,
+)
+from dofnerf.dof.lens import LensParams
+from dofnerf.ops.scatter import scatter_defocus
+
+PATCH = 24
+
+
+def _texture(generator: torch.Generator, count: int) -> torch.Tensor:
+    """(count, P, P, 3) smooth random texture (a blurred noise, like a photograph's spectrum)."""
+    noise = torch.rand(count, PATCH, PATCH, 3, generator=generator)
+    return scatter_defocus(noise, torch.full((count, PATCH, PATCH), 1.2), gamma=1.0)
+
+
+def _two_layer_disparity(count: int, near_fraction: float, near: float = 0.5, far: float = 0.1) -> torch.Tensor:
+    """(count, P, P): a near layer over the left ``near_fraction`` of each patch, a far one elsewhere."""
+    d = torch.full((count, PATCH, PATCH), far)
+    d[..., : max(1, int(round(near_fraction * PATCH)))] = near
+    return d
+
+
+def _image(generator, *, K: float, focus: float, near_fraction: float, noise: float = 0.0, count: int = 4) -> ImageEvidence:
+    sharp = _texture(generator, count)
+    disparity = _two_layer_disparity(count, near_fraction)
+    observed = scatter_defocus(sharp, K * (disparity - focus), gamma=2.0) if K > 0 else sharp.clone()
+    field = sharp + noise * torch.randn(sharp.shape, generator=generator)  # what a pretrained field renders
+    return ImageEvidence(sharp=field.clamp(0, 1), disparity=disparity, observed=observed)
+
+
+def test_lens_groups_by_aperture_image_and_all():
+    kinds = ["f11", "f4_bak", "f4_obj", "f4_bak"]
+    assert lens_groups(kinds, "aperture") == ([0, 1, 1, 1], ["f11", "f4"])
+    assert lens_groups(kinds, "auto") == ([0, 1, 1, 1], ["f11", "f4"])
+    assert lens_groups(kinds, "image")[0] == [0, 1, 2, 3]
+    assert lens_groups(kinds, "all")[0] == [0, 0, 0, 0]
+    assert lens_groups(["f11", "f11"], "auto")[0] == [0, 1]  # nothing says the aperture: one K per image
+    with pytest.raises(ValueError, match="groups"):
+        lens_groups(kinds, "exif")
+
+
+def test_lens_params_share_K_within_a_group_and_keep_focus_per_image():
+    lens = LensParams(4, init_K=2.0, init_focus_disparity=torch.tensor([0.1, 0.2, 0.3, 0.4]),
+                      group_of_image=[0, 1, 1, 1])
+    assert lens.raw_K.shape == (2,)
+    lens.set_values(torch.tensor([2]), K=torch.tensor([7.0]))
+    torch.testing.assert_close(lens.K(), torch.tensor([2.0, 7.0, 7.0, 7.0]), rtol=1e-5, atol=0.0)
+    torch.testing.assert_close(lens.focus_disparity(), torch.tensor([0.1, 0.2, 0.3, 0.4]), rtol=1e-5, atol=1e-6)
+    lens.K(torch.tensor([1])).sum().backward()
+    assert lens.raw_K.grad[0] == 0 and lens.raw_K.grad[1] > 0  # one image's loss moves its group's K
+    with pytest.raises(ValueError, match="group"):
+        LensParams(3, group_of_image=[0, 1])
+
+
+def test_group_scores_are_relative_per_image():
+    a = torch.tensor([[2.0, 4.0], [1.0, 3.0]], dtype=torch.float64)  # K rows x focus columns
+    b = torch.tensor([[10.0, 12.0], [9.0, 9.5]], dtype=torch.float64)
+    torch.testing.assert_close(group_scores([a, b]), torch.tensor([2.0, 0.5 + 0.9], dtype=torch.float64))
+
+
+def test_a_shared_aperture_is_recovered_with_each_images_focus():
+    """Foreground-focused images blurred over most of the patch and background-focused ones with a
+    small blurred region share one K: the group recovers it, and every image's focus."""
+    g = torch.Generator().manual_seed(0)
+    K_true, near, far = 20.0, 0.5, 0.1  # 8 px of blur between the layers
+    evidence, truth = {}, {}
+    for i in range(6):
+        fg_focused = i % 2 == 0
+        focus = near if fg_focused else far
+        evidence[i] = _image(g, K=K_true, focus=focus, near_fraction=0.75 if fg_focused else 0.2, noise=0.02)
+        truth[i] = focus
+    groups = {i: 0 for i in evidence}
+    estimates = estimate_lenses(evidence, groups, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0)
+    K = estimates[0].K
+    assert all(e.K == K for e in estimates.values()) and not estimates[0].in_focus
+    assert K == pytest.approx(K_true, rel=0.15)
+    for i, e in estimates.items():
+        assert abs(e.focus_disparity - truth[i]) < 0.1 * (near - far), (i, e.focus_disparity, truth[i])
+        assert e.max_radius_px == pytest.approx(max_radius(evidence[i].disparity, K, e.focus_disparity))
+
+
+def _averaged_field_image(generator, *, K: float, focus: float, near_fraction: float) -> ImageEvidence:
+    """An image as a field pretrained on alternating captures sees it: the field renders the average
+    of the foreground-focused and the background-focused blur of every place (each region is sharp in
+    half of the photos), the photo is the capture with ``focus``."""
+    sharp = _texture(generator, 4)
+    disparity = _two_layer_disparity(4, near_fraction)
+    fg, bg = (scatter_defocus(sharp, K * (disparity - f), gamma=2.0) for f in (0.5, 0.1))
+    observed = fg if focus == 0.5 else bg
+    return ImageEvidence(sharp=0.5 * (fg + bg), disparity=disparity, observed=observed)
+
+
+def test_per_image_search_misjudges_a_small_blurred_region_that_the_group_gets_right():
+    """The failure the groups fix: with a field that averages the two captures, a background-focused
+    image whose blurred foreground is a sliver of the patches is explained almost as well unblurred, so
+    its own search underestimates its aperture; its group (which holds foreground-focused images of
+    the same lens) recovers it."""
+    g = torch.Generator().manual_seed(3)
+    evidence = {0: _averaged_field_image(g, K=20.0, focus=0.5, near_fraction=0.75),
+                1: _averaged_field_image(g, K=20.0, focus=0.5, near_fraction=0.7),
+                2: _averaged_field_image(g, K=20.0, focus=0.1, near_fraction=0.1)}
+    alone = estimate_lenses(evidence, {0: 0, 1: 1, 2: 2}, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0)
+    grouped = estimate_lenses(evidence, {0: 0, 1: 0, 2: 0}, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0)
+    assert alone[2].in_focus or abs(alone[2].K - 20.0) > abs(grouped[2].K - 20.0)
+    assert not grouped[2].in_focus
+    assert abs(grouped[2].focus_disparity - 0.1) < 0.04
+
+
+def test_a_sharp_group_seen_by_a_noisy_field_is_in_focus():
+    """All-in-focus images and a field with noise: the best blur only smooths the noise (under a pixel),
+    so the group is in focus (K = 0) and no image is given a blur."""
+    g = torch.Generator().manual_seed(5)
+    evidence = {i: _image(g, K=0.0, focus=0.3, near_fraction=0.5, noise=0.05) for i in range(4)}
+    estimates = estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH,
+                                in_focus_max_radius_px=1.0)
+    assert all(e.in_focus and e.K == 0.0 and e.max_radius_px == 0.0 for e in estimates.values())
+    # the rule switched off: the search then smooths the noise with some small blur
+    loose = estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=0.0)
+    assert all(e.max_radius_px < 2.0 for e in loose.values())
+
+
+def test_K_ladder_reaches_a_quarter_patch_over_the_span():
+    ladder = K_ladder(0.4, 32, count=10)
+    assert float(ladder[0]) == 0.0 and ladder.shape == (10,)
+    assert float(ladder[-1]) * 0.4 == pytest.approx(0.25 * 32)
+    torch.testing.assert_close(ladder[2:] / ladder[1:-1], torch.full((8,), 2.0))
