@@ -83,24 +83,45 @@ def test_resume_across_phase_boundary_is_exact(tmp_path):
 
 
 @pytest.mark.parametrize("row,frozen,learned", [("aperture_only", "raw_focus", "raw_K"), ("focus_only", "raw_K", "raw_focus")])
-def test_frozen_lens_parameter_stays_at_its_initial_value(tmp_path, row, frozen, learned):
+def test_frozen_lens_parameter_is_fixed_at_the_data_estimate(tmp_path, row, frozen, learned):
+    """Table 6's "fixed" rows: the frozen parameter takes the data-driven estimate at the start of the
+    joint phase (lens.fixed_at=estimate) and keeps it; it is not in the optimiser."""
     metrics, run_dir = _train(tmp_path, f"lens={row}")
     state = _weights(run_dir)
     init = torch.load(run_dir / "checkpoints" / "last.ckpt", map_location="cpu", weights_only=False)
-    from dofnerf.dof.lens import LensParams
+    estimate = metrics["lens"]["init"]
+    assert estimate
+    for index, found in estimate.items():
+        index = int(index)
+        if frozen == "raw_K":  # log parametrisation, one K per lens group (f4_obj and f4_bak share one)
+            group = metrics["lens"]["per_image"][[r["index"] for r in metrics["lens"]["per_image"]].index(index)]["group"]
+            assert float(torch.exp(state["lens.raw_K"][group])) == pytest.approx(found["K"], rel=1e-5)
+        else:
+            focus = float(torch.nn.functional.softplus(state["lens.raw_focus"][index]))
+            assert focus == pytest.approx(found["focus_disparity"], rel=1e-5)
+    from dofnerf.dof.lens import released_constant_lens
 
-    n = state[f"lens.{frozen}"].numel()
-    initial = LensParams(n, init_K=0.5, init_focus_disparity=0.5)  # the smoke config's initial values
-    torch.testing.assert_close(state[f"lens.{frozen}"], getattr(initial, frozen).detach(), rtol=0, atol=0)
-    assert not torch.allclose(state[f"lens.{learned}"], getattr(initial, learned).detach())
-    # the frozen one is not in the optimiser
-    opt_state = init["optimizer_states"][0]
+    K_released, focus_released = released_constant_lens("physical")
+    assert all(abs(f["K"] - K_released) > 1e-3 and abs(f["focus_disparity"] - focus_released) > 1e-3
+               for f in estimate.values())  # a real estimate, not the constant
+    # the frozen one is not in the optimiser (the lens has its own, lens.optimizer=lazy_adam)
+    opt_state = init["optimizer_states"][-1]
     names = [g["name"] for g in opt_state["param_groups"]]
     assert "lens" in names
     lens_group = opt_state["param_groups"][names.index("lens")]
     assert len(lens_group["params"]) == 1
     key = "learn_focus" if frozen == "raw_focus" else "learn_aperture"
     assert metrics["identity"][key] is False
+
+
+def test_released_constant_fixes_a_frozen_parameter_in_physical_units(tmp_path):
+    """lens.fixed_at=released: the frozen focus keeps the released trainer's constant (raw 0.5 in its
+    legacy units), converted into physical units, whatever the data-driven estimate says."""
+    from dofnerf.dof.lens import released_constant_lens
+
+    metrics, run_dir = _train(tmp_path, "lens=aperture_only", "lens.fixed_at=released")
+    focus = torch.nn.functional.softplus(_weights(run_dir)["lens.raw_focus"])
+    torch.testing.assert_close(focus, torch.full_like(focus, released_constant_lens("physical")[1]), rtol=1e-5, atol=0)
 
 
 def test_baseline_method_has_no_lens(tmp_path):

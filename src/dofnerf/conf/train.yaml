@@ -5,8 +5,9 @@ defaults:
   - _self_
   - data: builtin
   - backbone: nerf
-  - method: dof
+  # lens before method: a method may set lens keys (method=dof_paper sets the released code's lens choices)
   - lens: learn_both
+  - method: dof
   - trainer: default
   - launcher: sequential
   - profile: cpu

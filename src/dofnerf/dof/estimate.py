@@ -115,6 +115,8 @@ class LensEstimate:
     mse_sharp: float           # MSE of the unblurred field
     max_radius_px: float       # largest |radius| of the chosen lens over the image's probed disparities
     in_focus: bool             # the group was taken as in focus (K = 0)
+    group_gain: float = 0.0    # the group's relative MSE gain of its best blur over no blur (coarse pass)
+    group_radius_px: float = 0.0  # the group's median largest radius at its best blur (before the decision)
 
 
 def disparity_span(disparities: Sequence[Tensor]) -> float:
@@ -230,6 +232,8 @@ def estimate_lenses(
                 mse_sharp=mse_sharp[i],
                 max_radius_px=0.0 if in_focus else radii[i],
                 in_focus=in_focus,
+                group_gain=relative_gain,
+                group_radius_px=median_radius,
             )
     return out
 

@@ -4,8 +4,10 @@ Both are kept positive by a smooth parametrisation: unlike the released code's `
 neither can "die" at 0 (the gradient never vanishes exactly), and a parameter driven towards 0 stays
 finite and recoverable.
 
-- focus: softplus (raw -> log(1 + e^raw)).
-- aperture K: ``aperture_param="log"`` (default, K = e^raw) or ``"softplus"`` (the paper-like choice).
+- focus: softplus (raw -> log(1 + e^raw)), or the released code's ``relu(raw) + 1e-5``
+  (``focus_param="relu"``, ``method=dof_paper``).
+- aperture K: ``aperture_param="log"`` (default, K = e^raw), ``"softplus"``, or ``"relu"`` (the
+  released code's, ``method=dof_paper``: a K driven below 0 has no gradient any more).
   K's scale is that of the scene (pixels per unit inverse depth: focal length x aperture / scene
   scale), tens on the built-in scenes, and each image's K gets a gradient only when one of its patches
   is drawn (every N-th joint step for N training images). Under softplus one Adam step moves K by about
@@ -20,7 +22,13 @@ the released trainer: its disparity is ``(1 / t_ndc) / 5`` and its K is multipli
 (see :func:`legacy_disparity`).
 
 A frozen parameter (``learn_aperture=False`` / ``learn_focus=False``, the Table 6 ablations) is a buffer:
-excluded from the optimiser and unchanged by training.
+excluded from the optimiser and unchanged by training. It is fixed at the data-driven estimate of the
+start of the joint phase (``lens.fixed_at=estimate``, the default) or at the released code's constant
+(``lens.fixed_at=released``: raw 0.5 in its legacy units, converted to physical units by
+:func:`legacy_lens_to_physical`).
+
+Lens groups: images taken with the same aperture share one K (``group_of_image``); each image keeps its
+own focus (see :mod:`dofnerf.dof.estimate`).
 """
 
 from __future__ import annotations
@@ -41,7 +49,14 @@ SOFTPLUS_INVERSE_MIN = 1e-6
 #: 1e-4 px, far below ScatterHead's in-focus threshold (an exact in-focus skip), and K can still grow.
 LOG_PARAM_MIN_K = 1e-4
 #: The aperture parametrisations LensParams accepts.
-APERTURE_PARAMS = ("log", "softplus")
+APERTURE_PARAMS = ("log", "softplus", "relu")
+#: The focus parametrisations LensParams accepts.
+FOCUS_PARAMS = ("softplus", "relu")
+#: The released code's positivity floor: K and focus are ``relu(raw) + RELU_FLOOR``. Keeps the value
+#: positive; a raw value driven below 0 gets no gradient any more (the parameter "dies").
+RELU_FLOOR = 1e-5
+#: The released trainer's initial raw K and focus (``lens.init=constant`` with ``method=dof_paper``).
+RELEASED_INIT_RAW = 0.5
 
 #: The released trainer multiplies its learned aperture by this factor ("legacy" units).
 LEGACY_K_FACTOR = 10.0
@@ -58,6 +73,34 @@ def inverse_softplus(value: Tensor) -> Tensor:
     return torch.where(value > 20.0, value + torch.log(-torch.expm1(-value)), torch.log(torch.expm1(value)))
 
 
+def legacy_lens_to_physical(K_legacy: float, focus_legacy: float, ndc_near: float = 1.0) -> tuple[float, float]:
+    """The physical-units lens that blurs like a legacy-units lens near its focus.
+
+    Legacy units (the released trainer): radius = K_l (g(d) - F_l) with g the legacy disparity of a
+    physical NDC disparity d, g(d) = 1 / (5 (1 - d ndc_near)). The physical focus is the d where
+    g(d) = F_l, and the physical K the slope of the legacy radius there (first order: equal blur next
+    to the focus, so a frozen released constant blurs as much in physical units):
+
+        t_F = 1 / (5 F_l),   d_F = (1 - t_F) / ndc_near,   K = K_l ndc_near / (5 t_F^2).
+
+    ``K_legacy`` is the aperture after the trainer's x10 (e.g. 0.5 raw -> 5). Raises ValueError when the
+    legacy focus lies outside the scene (t_F not in (0, 1]).
+    """
+    t_focus = 1.0 / (LEGACY_DISPARITY_DIVISOR * float(focus_legacy))
+    if not 0.0 < t_focus <= 1.0:
+        raise ValueError(f"legacy focus {focus_legacy} is outside the NDC scene (t = {t_focus:.3g})")
+    return float(K_legacy) * ndc_near / (LEGACY_DISPARITY_DIVISOR * t_focus**2), (1.0 - t_focus) / ndc_near
+
+
+def released_constant_lens(units: str, ndc_near: float = 1.0) -> tuple[float, float]:
+    """(K, focus disparity) of the released trainer's constant initialisation (raw 0.5 for both, K x 10)
+    in ``units``: (5, 0.5) in legacy units; :func:`legacy_lens_to_physical` of that in physical units."""
+    K_legacy, focus_legacy = RELEASED_INIT_RAW * LEGACY_K_FACTOR, RELEASED_INIT_RAW
+    if units == "legacy":
+        return K_legacy, focus_legacy
+    return legacy_lens_to_physical(K_legacy, focus_legacy, ndc_near)
+
+
 def legacy_disparity(t_ndc: Tensor) -> Tensor:
     """The released trainer's depth unit: (1 / t_ndc) / 5, with t_ndc clamped at LEGACY_MIN_T_NDC. (N,) -> (N,)."""
     return 1.0 / t_ndc.clamp_min(LEGACY_MIN_T_NDC) / LEGACY_DISPARITY_DIVISOR
@@ -72,7 +115,9 @@ class LensParams(nn.Module):
         init_focus_disparity: initial focus disparity (scalar or (num_images,)), > 0.
         learn_aperture, learn_focus: whether each is a learnable parameter or a frozen buffer.
         k_factor: multiplies the parametrised K (1 in physical units, 10 in legacy units).
-        aperture_param: "log" (K = k_factor e^raw) or "softplus" (K = k_factor softplus(raw)).
+        aperture_param: "log" (K = k_factor e^raw), "softplus" (K = k_factor softplus(raw)) or "relu"
+            (K = k_factor (relu(raw) + RELU_FLOOR), the released code's).
+        focus_param: "softplus" (default) or "relu" (the released code's).
         group_of_image: optional (num_images,) lens group of every image: images of a group share one
             K (taken with the same aperture), each keeps its own focus. None: one K per image (the paper).
     """
@@ -88,13 +133,17 @@ class LensParams(nn.Module):
         k_factor: float = 1.0,
         aperture_param: str = "log",
         group_of_image: Optional[Sequence[int]] = None,
+        focus_param: str = "softplus",
     ) -> None:
         super().__init__()
         if num_images <= 0:
             raise ValueError(f"num_images must be positive, got {num_images}")
         if aperture_param not in APERTURE_PARAMS:
             raise ValueError(f"aperture_param must be one of {', '.join(APERTURE_PARAMS)}, got {aperture_param!r}")
+        if focus_param not in FOCUS_PARAMS:
+            raise ValueError(f"focus_param must be one of {', '.join(FOCUS_PARAMS)}, got {focus_param!r}")
         self.aperture_param = aperture_param
+        self.focus_param = focus_param
         self.num_images = int(num_images)
         self.learn_aperture = bool(learn_aperture)
         self.learn_focus = bool(learn_focus)
@@ -108,7 +157,7 @@ class LensParams(nn.Module):
         init = self._full(init_K)
         raw_K = self._raw_from_K(torch.stack([init[groups == g].mean() if bool((groups == g).any()) else init.mean()
                                               for g in range(self.num_groups)]))
-        raw_focus = inverse_softplus(self._full(init_focus_disparity))
+        raw_focus = self._raw_from_focus(self._full(init_focus_disparity))
         self._store("raw_K", raw_K, self.learn_aperture)
         self._store("raw_focus", raw_focus, self.learn_focus)
 
@@ -132,7 +181,22 @@ class LensParams(nn.Module):
         scaled = K / self.k_factor
         if self.aperture_param == "log":
             return torch.log(scaled.clamp_min(LOG_PARAM_MIN_K))
+        if self.aperture_param == "relu":
+            return (scaled - RELU_FLOOR).clamp_min(0.0)
         return inverse_softplus(scaled)
+
+    def _raw_from_focus(self, focus: Tensor) -> Tensor:
+        if self.focus_param == "relu":
+            return (focus - RELU_FLOOR).clamp_min(0.0)
+        return inverse_softplus(focus)
+
+    @staticmethod
+    def _activate(raw: Tensor, param: str) -> Tensor:
+        if param == "log":
+            return torch.exp(raw)
+        if param == "relu":
+            return F.relu(raw) + RELU_FLOOR
+        return F.softplus(raw)
 
     # ----------------------------------------------------------------------------------------------
     def K(self, image_index: Tensor | int | None = None) -> Tensor:
@@ -140,25 +204,26 @@ class LensParams(nn.Module):
         groups' K."""
         groups = self.group_of_image if image_index is None else self.group_of_image[image_index]
         raw = self.raw_K[groups]
-        values = torch.exp(raw) if self.aperture_param == "log" else F.softplus(raw)
-        return values * self.k_factor
+        return self._activate(raw, self.aperture_param) * self.k_factor
 
     def focus_disparity(self, image_index: Tensor | int | None = None) -> Tensor:
         """Focus disparity 1/F (working units) of the given images ((M,) or all (N,))."""
         raw = self.raw_focus if image_index is None else self.raw_focus[image_index]
-        return F.softplus(raw)
+        return self._activate(raw, self.focus_param)
 
     @torch.no_grad()
-    def set_values(self, image_index: Tensor, K: Tensor | None = None, focus_disparity: Tensor | None = None) -> None:
+    def set_values(self, image_index: Tensor, K: Tensor | None = None, focus_disparity: Tensor | None = None,
+                   *, frozen_too: bool = False) -> None:
         """Overwrite K and / or focus disparity of some images (data-driven initialisation).
 
-        A frozen parameter is never changed: values given for it are ignored.
+        A frozen parameter is changed only with ``frozen_too`` (it is then fixed at the given value: the
+        Table 6 ablation "fixed at the data-driven estimate"); otherwise values given for it are ignored.
         """
-        if K is not None and self.learn_aperture:
+        if K is not None and (self.learn_aperture or frozen_too):
             # an image's K is its group's: the last value given for a group wins
             self.raw_K[self.group_of_image[image_index]] = self._raw_from_K(K.to(self.raw_K))
-        if focus_disparity is not None and self.learn_focus:
-            self.raw_focus[image_index] = inverse_softplus(focus_disparity.to(self.raw_focus))
+        if focus_disparity is not None and (self.learn_focus or frozen_too):
+            self.raw_focus[image_index] = self._raw_from_focus(focus_disparity.to(self.raw_focus))
 
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
         """{"lens": learnable lens parameters} (empty list when both are frozen)."""
@@ -168,7 +233,7 @@ class LensParams(nn.Module):
         return (
             f"num_images={self.num_images}, learn_aperture={self.learn_aperture}, "
             f"learn_focus={self.learn_focus}, k_factor={self.k_factor}, aperture_param={self.aperture_param}, "
-            f"num_groups={self.num_groups}"
+            f"focus_param={self.focus_param}, num_groups={self.num_groups}"
         )
 
 

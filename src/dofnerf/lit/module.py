@@ -21,6 +21,7 @@ from dofnerf.api import Backbone, RenderOutput, SceneInfo
 from dofnerf.config import instantiate
 from dofnerf.dof.head import ScatterHead, k_factor_for_units, lens_disparity
 from dofnerf.dof.init import pair_max_radius
+from dofnerf.dof.lazy_adam import LazyAdam
 from dofnerf.dof.lens import LensParams
 from dofnerf.dof.schedule import JOINT, PRETRAIN, field_base_lr, joint_step, lr_at, phase_at
 from dofnerf.errors import DofnerfError
@@ -139,16 +140,18 @@ class DofNerfModule(L.LightningModule):
         self.head: Optional[ScatterHead] = None
         if self.use_dof:
             lens_cfg = cfg["lens"]
+            init_K, init_focus = initial_lens_values(lens_cfg, method["units"], scene_info.ndc_near)
             self.lens = LensParams(
                 num_images,
-                init_K=float(lens_cfg["init_K"]),
-                init_focus_disparity=float(lens_cfg["init_focus_disparity"]),
+                init_K=init_K,
+                init_focus_disparity=init_focus,
                 learn_aperture=bool(lens_cfg["learn_aperture"]),
                 learn_focus=bool(lens_cfg["learn_focus"]),
                 k_factor=k_factor_for_units(method["units"]),
                 # runs saved before the key existed were trained with softplus (their raw_K is softplus's)
                 aperture_param=str(lens_cfg.get("aperture_param", "softplus")),
                 group_of_image=lens_group_of_image,
+                focus_param=str(lens_cfg.get("focus_param", "softplus")),
             )
             self.head = ScatterHead(
                 gamma=float(method["gamma"]),
@@ -193,16 +196,27 @@ class DofNerfModule(L.LightningModule):
             g["lr"] = g["base_lr"]
             if g["name"] != "lens":
                 g.update(backbone_adam)
+        lens_groups = [g for g in groups if g["name"] == "lens"]
+        if lens_groups and str(self.cfg["lens"].get("optimizer", "adam")) == "lazy_adam":
+            # the lens gets its own optimiser: each image's entries move only on the steps that draw it
+            field_groups = [g for g in groups if g["name"] != "lens"]
+            return [torch.optim.Adam(field_groups, fused=_fused_adam_supported(field_groups), **FRAMEWORK_ADAM),
+                    LazyAdam(lens_groups, **FRAMEWORK_ADAM)]
         return torch.optim.Adam(groups, fused=_fused_adam_supported(groups), **FRAMEWORK_ADAM)
 
-    def _set_learning_rates(self, optimizer: torch.optim.Optimizer, step: int) -> dict[str, float]:
+    def _optimizer_list(self) -> list:
+        """The step's optimisers (Lightning's wrappers): one, or the field's and the lens's."""
+        optimizers = self.optimizers()
+        return list(optimizers) if isinstance(optimizers, (list, tuple)) else [optimizers]
+
+    def _set_learning_rates(self, optimizers: list, step: int) -> dict[str, float]:
         train = self.cfg["train"]
         pre = int(train["pretrain_steps"])
         field_scale = field_base_lr(step, pre, lr=train["lr"], joint_lr=train.get("joint_lr"), dof=self.use_dof) / float(
             train["lr"]
         )
         lrs = {}
-        for g in optimizer.param_groups:
+        for g in (g for optimizer in optimizers for g in optimizer.param_groups):
             if g["name"] == "lens":
                 g["lr"] = g["base_lr"]  # lens lr: constant
             else:
@@ -230,12 +244,12 @@ class DofNerfModule(L.LightningModule):
     def training_step(self, batch: Any, batch_idx: int) -> Tensor:
         step = int(self.global_step)
         seed_step_rng(int(self.cfg["seed"]) * _STEP_SEED_STRIDE + step, self.device)
-        optimizer = self.optimizers()
-        raw_optimizer = optimizer.optimizer if hasattr(optimizer, "optimizer") else optimizer
+        optimizers = self._optimizer_list()
+        raw_optimizers = [o.optimizer if hasattr(o, "optimizer") else o for o in optimizers]
         phase = self.phase(step)
         if phase == JOINT and not bool(self.lens_initialised):
             self.initialise_lens()
-        lrs = self._set_learning_rates(raw_optimizer, step)
+        lrs = self._set_learning_rates(raw_optimizers, step)
         if self.backbone.on_train_step(step) and self.parameter_ema is not None:
             # the backbone rewrote its parameters (an upsampling): the averages restart from them
             self.parameter_ema.reset(self._averaged_tensors())
@@ -246,7 +260,8 @@ class DofNerfModule(L.LightningModule):
         loss, parts, psnr_value, label = self._loss(step, phase, device)
         _sync(device)
         t2 = time.perf_counter()
-        optimizer.zero_grad(set_to_none=True)
+        for optimizer in optimizers:
+            optimizer.zero_grad(set_to_none=True)
         self.manual_backward(loss)
         _sync(device)
         t3 = time.perf_counter()
@@ -254,7 +269,11 @@ class DofNerfModule(L.LightningModule):
         clip = self.cfg["train"].get("grad_clip")
         if clip:
             torch.nn.utils.clip_grad_norm_(self.parameters(), float(clip))
-        optimizer.step()
+        optimizers[0].step()
+        for raw in raw_optimizers[1:]:
+            # the lens optimiser steps unwrapped: Lightning counts every wrapped optimiser step as a global
+            # step, and the schedule is a function of the global step (one per training step)
+            raw.step()
         if self.parameter_ema is not None:
             self.parameter_ema.update(self._averaged_tensors())
         _sync(device)
@@ -509,38 +528,18 @@ class DofNerfModule(L.LightningModule):
         Runs once; the flag is saved in checkpoints."""
         assert self.lens is not None
         self.lens_initialised.fill_(True)
+        if self.cfg["lens"]["init"] == "truth":
+            self._initialise_lens_from_truth()
+            return
         if self.cfg["lens"]["init"] != "data":
             return
-        from dofnerf.data.rays import image_rays
-        from dofnerf.dof.estimate import ImageEvidence, estimate_lenses, summarise
+        from dofnerf.dof.estimate import estimate_lenses, summarise
 
-        dm = self.datamodule
-        scene = dm.scene
-        P = int(self.cfg["train"]["patch_size"])
-        P = min(P, scene.height, scene.width)
+        scene = self.datamodule.scene
         lens_cfg = self.cfg["lens"]
         gamma = float(self.cfg["method"]["gamma"])
-        units = self.cfg["method"]["units"]
-        chunk = int(self.cfg.get("eval", {}).get("chunk_rays", 8192))
-        probe_patches = int(lens_cfg.get("init_patches", 4))
-        was_training = self.backbone.training
-        self.backbone.eval()
-        evidence = {}
-        anchors = _probe_anchors(scene.height, scene.width, P, count=probe_patches)
-        sel = torch.cat(
-            [(torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten() for y, x in anchors]
-        )
-        M = len(anchors)
-        for index in scene.train_ids.tolist():
-            rays = image_rays(scene, index)
-            out = self.backbone.render_rays_chunked(rays[sel].to(self.device), chunk=chunk)
-            disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=self.scene_info.ndc_near)
-            evidence[int(index)] = ImageEvidence(
-                sharp=out.rgb.reshape(M, P, P, 3).float().cpu(),
-                disparity=disparity.reshape(M, P, P),
-                observed=torch.stack([scene.images[index, y : y + P, x : x + P] for y, x in anchors]).float(),
-            )
-        self.backbone.train(was_training)
+        P = min(int(self.cfg["train"]["patch_size"]), scene.height, scene.width)
+        evidence = self.lens_evidence(scene, P, int(lens_cfg.get("init_patches", 4)))
         groups = {i: int(self.lens.group_of_image[i]) for i in evidence}
         estimates = estimate_lenses(
             evidence, groups, gamma=gamma, patch_size=P,
@@ -554,13 +553,67 @@ class DofNerfModule(L.LightningModule):
             index_t,
             K=torch.tensor([estimates[i].K for i in ids], device=index_t.device),
             focus_disparity=torch.tensor([estimates[i].focus_disparity for i in ids], device=index_t.device),
+            # Table 6's "fixed" rows: a frozen parameter is fixed at this estimate (lens.fixed_at=estimate)
+            frozen_too=str(lens_cfg.get("fixed_at", "estimate")) == "estimate",
         )
         self.lens_init_report = {
             int(i): {"K": e.K, "focus_disparity": e.focus_disparity, "group": e.group, "mse": e.mse,
-                     "mse_sharp": e.mse_sharp, "best_blur_max_radius_px": e.max_radius_px, "in_focus": e.in_focus}
+                     "mse_sharp": e.mse_sharp, "best_blur_max_radius_px": e.max_radius_px, "in_focus": e.in_focus,
+                     "group_gain": e.group_gain, "group_radius_px": e.group_radius_px}
             for i, e in estimates.items()
         }
         print(f"lens init: {len(ids)} training images searched; {summarise(estimates)} (working units)", flush=True)
+
+    @torch.no_grad()
+    def lens_evidence(self, scene, patch_size: int, patches: int) -> dict:
+        """Training image index -> :class:`~dofnerf.dof.estimate.ImageEvidence`: ``patches`` patches of
+        ``patch_size`` px on a grid over each training image, rendered by the backbone (evaluation mode),
+        with their disparity in the lens model's units and the observed patches."""
+        from dofnerf.data.rays import image_rays
+        from dofnerf.dof.estimate import ImageEvidence
+
+        units = self.cfg["method"]["units"]
+        chunk = int(self.cfg.get("eval", {}).get("chunk_rays", 8192))
+        P = patch_size
+        anchors = _probe_anchors(scene.height, scene.width, P, count=patches)
+        sel = torch.cat(
+            [(torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten() for y, x in anchors]
+        )
+        M = len(anchors)
+        was_training = self.backbone.training
+        self.backbone.eval()
+        evidence = {}
+        for index in scene.train_ids.tolist():
+            rays = image_rays(scene, index)
+            out = self.backbone.render_rays_chunked(rays[sel].to(self.device), chunk=chunk)
+            disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=self.scene_info.ndc_near)
+            evidence[int(index)] = ImageEvidence(
+                sharp=out.rgb.reshape(M, P, P, 3).float().cpu(),
+                disparity=disparity.reshape(M, P, P),
+                observed=torch.stack([scene.images[index, y : y + P, x : x + P] for y, x in anchors]).float(),
+            )
+        self.backbone.train(was_training)
+        return evidence
+
+    @torch.no_grad()
+    def _initialise_lens_from_truth(self) -> None:
+        """lens.init=truth (an oracle for scenes with ground truth, e.g. the built-in ones): every
+        training image's true K and focus, in working units; frozen parameters are fixed at them too."""
+        scene = self.datamodule.scene
+        if scene.lens_truth is None or self.cfg["method"]["units"] != "physical":
+            raise DofnerfError("lens.init=truth needs a scene with ground-truth lenses (lens_truth.json) and "
+                               "method.units=physical")
+        ids, K, focus = [], [], []
+        for index in scene.train_ids.tolist():
+            truth = scene.lens_truth[index]
+            ids.append(index)
+            K.append(float(truth.K_px_per_disparity or 0.0) * float(scene.scale))
+            # an all-in-focus capture has no focus: any value does with K = 0
+            focus.append(float(truth.focus_disparity) / float(scene.scale) if truth.focus_disparity else 0.5)
+        index_t = torch.tensor(ids, device=self.lens.raw_K.device)
+        self.lens.set_values(index_t, K=torch.tensor(K, device=index_t.device),
+                             focus_disparity=torch.tensor(focus, device=index_t.device), frozen_too=True)
+        print(f"lens init: ground truth of {len(ids)} training images (lens.init=truth)", flush=True)
 
     # checkpoint extras ----------------------------------------------------------------------------
     def on_save_checkpoint(self, checkpoint: dict) -> None:
@@ -580,6 +633,22 @@ class DofNerfModule(L.LightningModule):
         self.scatter_skipped = int(extra.get("scatter_skipped", 0))
         self.in_focus_ray_steps = int(extra.get("in_focus_ray_steps", 0))
         self.lens_init_report = extra.get("lens_init_report")
+
+
+def initial_lens_values(lens_cfg: dict, units: str, ndc_near: float) -> tuple[float, float]:
+    """(K, focus disparity) the lens starts from: ``lens.init_K`` / ``lens.init_focus_disparity``, where
+    null the released trainer's constant in the method's units (:func:`~dofnerf.dof.lens.released_constant_lens`).
+    ``lens.fixed_at=released`` makes a frozen parameter keep that constant (the data-driven estimate then
+    sets the learnable ones only)."""
+    from dofnerf.dof.lens import released_constant_lens
+
+    released_K, released_focus = released_constant_lens(units, ndc_near)
+    K = lens_cfg.get("init_K")
+    focus = lens_cfg.get("init_focus_disparity")
+    if str(lens_cfg.get("fixed_at", "estimate")) == "released":
+        K = released_K if not lens_cfg.get("learn_aperture", True) else K
+        focus = released_focus if not lens_cfg.get("learn_focus", True) else focus
+    return (released_K if K is None else float(K)), (released_focus if focus is None else float(focus))
 
 
 def _probe_anchors(height: int, width: int, patch: int, count: int) -> list[tuple[int, int]]:

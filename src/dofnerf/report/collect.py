@@ -41,6 +41,10 @@ ROW_BASELINE = "baseline"
 ROW_DOF = "both"
 ROWS_BY_FLAGS = {(True, True): "both", (True, False): "aperture_only", (False, True): "focus_only", (False, False): "neither"}
 """Model row of a DoF run from its (learn_aperture, learn_focus) flags; Tables 2-5 use ``both``."""
+PAPER_METHOD = "dof_paper"
+"""The method that runs DoF-NeRF as the released trainer does; its rows are ``released`` (both
+learnable) and ``released_<row>`` (Table 6 rows)."""
+ROW_RELEASED = "released"
 
 
 @dataclass(frozen=True, order=True)
@@ -116,10 +120,15 @@ class TableRuns:
 
 
 def row_from_flags(method: str, learn_aperture: Any, learn_focus: Any) -> str:
-    """Model row from the method name and (for DoF) the learn flags."""
-    if method != "dof":
+    """Model row from the method name and (for DoF) the learn flags: ``baseline``, ``both``,
+    ``aperture_only``, ``focus_only`` (dofnerf's method), ``released`` / ``released_<row>`` (method
+    dof_paper)."""
+    if method not in ("dof", PAPER_METHOD):
         return ROW_BASELINE
-    return ROWS_BY_FLAGS[(bool(learn_aperture), bool(learn_focus))]
+    row = ROWS_BY_FLAGS[(bool(learn_aperture), bool(learn_focus))]
+    if method == PAPER_METHOD:
+        return ROW_RELEASED if row == ROW_DOF else f"{ROW_RELEASED}_{row}"
+    return row
 
 
 def key_from_identity(identity: Mapping[str, Any]) -> CellKey:
@@ -138,12 +147,11 @@ def key_from_config(cfg: DictConfig) -> CellKey:
     """CellKey of a composed training config (Hydra choices resolved)."""
     from dofnerf.config import group_choice
 
-    method = str(cfg.method.name)
     dof = bool(cfg.method.dof)
+    method = str(cfg.method.name) if dof and str(cfg.method.name) == PAPER_METHOD else ("dof" if dof else str(cfg.method.name))
     return CellKey(
         scene=str(cfg.data.scene),
-        row=row_from_flags("dof" if dof else method, cfg.lens.learn_aperture if dof else None,
-                           cfg.lens.learn_focus if dof else None),
+        row=row_from_flags(method, cfg.lens.learn_aperture if dof else None, cfg.lens.learn_focus if dof else None),
         backbone=group_choice(cfg, "backbone"),
     )
 

@@ -93,6 +93,9 @@ def collect_suite(sweep_dir: str | Path) -> list[SceneRow]:
         setattr(row, f"{method}_curve", list(metrics.get("curve") or []))
         if method == "dof":
             row.lens = ((metrics.get("lens") or {}).get("summary")) or {}
+            if row.lens.get("true_max_radius_px_max") is not None:
+                # the largest CoC the training images really have (from their depth maps), at this size
+                row.max_coc_px = float(row.lens["true_max_radius_px_max"])
     return sorted(rows.values(), key=lambda r: (r.backbone, _seed_order(r.scene)))
 
 
@@ -148,7 +151,8 @@ def summarise_suite(rows: Sequence[SceneRow]) -> dict[str, Any]:
         shallow = [r for r in mine if r.kind != "all_in_focus"]
         sharp = [r for r in mine if r.kind == "all_in_focus"]
         lens = [r.lens for r in mine if r.lens]
-        K_errors = [l["K_median_rel_error"] for l in lens if l.get("K_median_rel_error") is not None]
+        # the median over every shallow image of the shallow scenes (the scenes' own lists)
+        K_errors = [e for r in shallow if r.lens for e in (r.lens.get("K_rel_errors") or [])]
         focus = [l["focus_error_fraction_max"] for l in lens if l.get("focus_error_fraction_max") is not None]
         entry = {
             "scenes": len(mine),
@@ -183,7 +187,7 @@ def summarise_suite(rows: Sequence[SceneRow]) -> dict[str, Any]:
         if entry["K_median_rel_error"] is not None:
             summary["checks"].append((f"{backbone}: median |K - K_true| / K_true <= {TARGET_K_MEDIAN_REL_ERROR:.0%}",
                                       entry["K_median_rel_error"] <= TARGET_K_MEDIAN_REL_ERROR,
-                                      f"{entry['K_median_rel_error']:.1%} (median of the scenes' medians)"))
+                                      f"{entry['K_median_rel_error']:.1%} (median over {len(K_errors)} shallow images)"))
         if entry["focus_error_fraction_max"] is not None:
             summary["checks"].append((f"{backbone}: focus within {TARGET_FOCUS_ERROR_FRACTION:.0%} of the disparity range on every image",
                                       entry["focus_error_fraction_max"] <= TARGET_FOCUS_ERROR_FRACTION,

@@ -39,9 +39,15 @@ TITLES = {
     5: "Comparison of NeRF and DoF-NeRF on the all-in-focus dataset",
     6: "Ablation of the learnable lens parameters",
 }
-ROW_ORDER = {2: ("baseline", "both"), 3: ("baseline", "both"), 4: ("baseline", "both"), 5: ("baseline", "both"),
-             6: ("baseline", "aperture_only", "focus_only", "both")}
+ROW_ORDER = {2: ("baseline", "released", "both"), 3: ("baseline", "released", "both"),
+             4: ("baseline", "released", "both"), 5: ("baseline", "released", "both"),
+             6: ("baseline", "aperture_only", "focus_only", "both", "released_aperture_only", "released_focus_only",
+                 "released")}
 ROW_FLAGS = {"both": (True, True), "aperture_only": (True, False), "focus_only": (False, True), "neither": (False, False)}
+ROW_FLAGS.update({f"released_{k}": v for k, v in list(ROW_FLAGS.items())})
+ROW_FLAGS["released"] = (True, True)
+ROW_LABELS = {"released": "released", "released_aperture_only": "released", "released_focus_only": "released"}
+"""Model column of DoF rows: ``ours`` (dofnerf's method) or ``released`` (method dof_paper)."""
 BACKBONE_LABELS = {"nerf": "NeRF", "dsnerf": "DSNeRF", "grid": "Grid"}
 REFERENCE_CSV = "paper_tables.csv"
 
@@ -150,10 +156,13 @@ def build_table(runs: TableRuns, reference: dict) -> Table:
         block = []
         for key in scene_keys:
             paper_scene = scene if suite != "bench" else scene_map.get(scene)
-            ref = reference.get((table, paper_scene, key.backbone, key.row)) if paper_scene else None
+            # the paper's numbers are the released method's: a released row shows its dofnerf row's numbers
+            ref_row = "both" if key.row == "released" else key.row.removeprefix("released_")
+            ref = reference.get((table, paper_scene, key.backbone, ref_row)) if paper_scene else None
             run = runs.runs.get(key)
             ours: dict[str, Optional[float]] = {m: None for m in METRICS}
-            label = BACKBONE_LABELS.get(key.backbone, key.backbone) if key.row == ROW_BASELINE else "ours"
+            label = (BACKBONE_LABELS.get(key.backbone, key.backbone) if key.row == ROW_BASELINE
+                     else ROW_LABELS.get(key.row, "ours"))
             row = TableRow(scene=scene, paper_scene=paper_scene, row=key.row, backbone=key.backbone,
                            label=label + (f" [{key.variant}]" if key.variant else ""),
                            ours=ours, paper=dict(ref) if ref else {m: None for m in METRICS},
@@ -292,7 +301,10 @@ def gain_summary(table: Table) -> list[str]:
         # a variant without its own baseline compares with the scene's plain baseline
         if ROW_BASELINE not in block and ROW_BASELINE in rows_by_scene.get((scene, ""), {}):
             block[ROW_BASELINE] = rows_by_scene[(scene, "")][ROW_BASELINE]
+    present = {row.row for row in table.rows if row.status == "finished"}
     for model in ROW_ORDER.get(table.table, ("baseline", "both"))[1:]:
+        if model not in present and model.startswith("released"):
+            continue  # the released trainer's rows appear when the sweep ran them
         parts = []
         for metric in METRICS:
             ours = [s[model].ours[metric] - s[ROW_BASELINE].ours[metric] for s in rows_by_scene.values()
@@ -313,9 +325,11 @@ def row_label(key: CellKey) -> str:
     variant = f" [{key.variant}]" if key.variant else ""
     if key.row == ROW_BASELINE:
         return f"{key.scene} / {BACKBONE_LABELS.get(key.backbone, key.backbone)}{variant}"
-    detail = {"both": "", "aperture_only": " (aperture only)", "focus_only": " (focus only)"}.get(key.row, f" ({key.row})")
+    base_row = key.row.removeprefix("released_") if key.row != "released" else "both"
+    detail = {"both": "", "aperture_only": " (aperture only)", "focus_only": " (focus only)"}.get(base_row, f" ({base_row})")
     backbone = "" if key.backbone == "nerf" else f", {key.backbone} backbone"
-    return f"{key.scene} / ours{detail}{backbone}{variant}"
+    who = "released" if key.row.startswith("released") else "ours"
+    return f"{key.scene} / {who}{detail}{backbone}{variant}"
 
 
 def render_problems(table: Table) -> list[str]:

@@ -10,8 +10,12 @@
 # Split: data.holdout = 8, i.e. test views are the images with index % 8 == 0 (the released code's
 #   llffhold default). The released configs use 7 and the paper's text says 1/9 of the images; the
 #   paper does not say which one produced its numbers. Override with data.holdout=7 or data.holdout=9.
-# Lens: "not learnable" (Table 6) means frozen at its initial value (lens.init; lens.init=constant
-#   gives the paper's literal 0.5).
+# Method: dofnerf's DoF-NeRF (method=dof, the root config's default: lens groups, data-driven lens
+#   estimate, log-parametrised K). method=dof_paper runs the released trainer's choices instead (relu,
+#   constant raw 0.5, legacy units, every joint step on a patch); the sweeps can run both side by side.
+# Lens: "not learnable" (Table 6) means fixed at the data-driven estimate of the joint phase's start
+#   (lens.fixed_at=estimate); lens.fixed_at=released fixes it at the released constant (raw 0.5,
+#   converted into physical units, dof/lens.py: legacy_lens_to_physical).
 defaults:
   - override /data: triplet
   - override /profile: paper

@@ -9,6 +9,7 @@
 #   from $DOFNERF_LLFF, else $DOFNERF_DATA, else the command line. The synthetic DoF dataset's f11
 #   folders hold the same images: data=triplet data.train_mix=f11 with that root is equivalent.
 # Split: data.holdout = 8 (index % 8 == 0 are test views), as in synth_dof.yaml.
+# Method: dofnerf's DoF-NeRF (method=dof, the default); method=dof_paper: the released trainer's choices.
 defaults:
   - override /data: llff
   - override /profile: paper

@@ -9,6 +9,7 @@
 #   $DOFNERF_SYNTH_DOF, else $DOFNERF_DATA, else the command line (data.root=/path/to/synth_dof).
 # Split: data.holdout = 8 (index % 8 == 0 are test views; the LLFF convention and the released code's
 #   default; released configs: 7, paper text: 1/9). Override with data.holdout=7 or 9.
+# Method: dofnerf's DoF-NeRF (method=dof, the default); method=dof_paper: the released trainer's choices.
 defaults:
   - override /data: triplet
   - override /profile: paper
