@@ -10,9 +10,10 @@ from dofnerf.dof.estimate import (
     ImageEvidence,
     K_ladder,
     estimate_lenses,
-    group_scores,
+    image_scores,
     lens_groups,
     max_radius,
+    relative_gain_of,
 )
 from dofnerf.dof.lens import LensParams
 from dofnerf.ops.scatter import scatter_defocus
@@ -65,10 +66,17 @@ def test_lens_params_share_K_within_a_group_and_keep_focus_per_image():
         LensParams(3, group_of_image=[0, 1])
 
 
-def test_group_scores_are_relative_per_image():
-    a = torch.tensor([[2.0, 4.0], [1.0, 3.0]], dtype=torch.float64)  # K rows x focus columns
-    b = torch.tensor([[10.0, 12.0], [9.0, 9.5]], dtype=torch.float64)
-    torch.testing.assert_close(group_scores([a, b]), torch.tensor([2.0, 0.5 + 0.9], dtype=torch.float64))
+def test_image_scores_mse_and_patch_log():
+    per_patch = torch.tensor([[[2.0, 4.0]], [[1.0, 4.0]]], dtype=torch.float64)  # (K=2, F=1, patches=2)
+    reference = torch.tensor([2.0, 4.0], dtype=torch.float64)
+    mse = image_scores(per_patch, reference, "mse")
+    torch.testing.assert_close(mse[:, 0], torch.tensor([1.0, 5.0 / 6.0], dtype=torch.float64))
+    # patch_log: the first patch halves its error, the second keeps it: mean log ratio = log(0.5) / 2
+    log = image_scores(per_patch, reference, "patch_log")
+    torch.testing.assert_close(log[:, 0], torch.tensor([0.0, 0.5 * torch.log(torch.tensor(0.5)).item()],
+                                                       dtype=torch.float64))
+    assert relative_gain_of(float(log[1, 0]), 1, "patch_log") == pytest.approx(1 - 0.5**0.5)
+    assert relative_gain_of(float(mse[1, 0]), 1, "mse") == pytest.approx(1 / 6)
 
 
 def test_a_shared_aperture_is_recovered_with_each_images_focus():

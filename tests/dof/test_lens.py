@@ -132,7 +132,7 @@ def test_log_parametrisation_round_trip_and_zero_guard():
     legacy.set_values(torch.tensor([1]), K=torch.tensor([7.0]))
     assert float(legacy.K()[1]) == pytest.approx(7.0, rel=1e-5)
     with pytest.raises(ValueError, match="aperture_param"):
-        LensParams(1, aperture_param="relu")
+        LensParams(1, aperture_param="tanh")
 
 
 @pytest.mark.parametrize("start", [2.0, 200.0])

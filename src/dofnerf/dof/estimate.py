@@ -149,14 +149,31 @@ def max_radius(disparity: Tensor, K: float, focus_disparity: float) -> float:
     return abs(K) * max(abs(hi - focus_disparity), abs(focus_disparity - lo))
 
 
-def group_scores(tables: Sequence[Tensor]) -> Tensor:
-    """score(K) = sum_i min_F table_i(K, F) / min_F table_i(row 0): (A,) from tables (A, B_i) that share
-    their K rows (row 0 is K = 0)."""
-    total = torch.zeros(tables[0].shape[0], dtype=torch.float64)
-    for table in tables:
-        per_K = table.min(dim=1).values.double()
-        total += per_K / max(float(per_K[0]), MIN_REFERENCE_MSE)
-    return total
+#: How an image's candidates are scored (``lens.init_score``).
+SCORES = ("patch_log", "mse")
+
+
+def image_scores(per_patch: Tensor, reference: Tensor, score: str) -> Tensor:
+    """An image's score of every candidate, lower is better: (A, B) from its per-patch MSEs (A, B, M)
+    and the unblurred per-patch MSEs (M,).
+
+    ``mse``: the MSE over all patches relative to the unblurred one (a blur that helps a small region
+    counts in proportion to its area). ``patch_log``: the mean over patches of log(MSE / unblurred MSE),
+    i.e. the log of the geometric mean of the per-patch ratios: every patch counts alike, so a small
+    blurred object improves its own patch's ratio as much as a blurred wall improves its patches'.
+    """
+    ref = reference.clamp_min(MIN_REFERENCE_MSE)
+    if score == "mse":
+        return per_patch.mean(dim=2) / ref.mean()
+    if score == "patch_log":
+        return torch.log(per_patch.clamp_min(MIN_REFERENCE_MSE) / ref).mean(dim=2)
+    raise ValueError(f"score must be one of {', '.join(SCORES)}, got {score!r}")
+
+
+def relative_gain_of(score_value: float, count: int, score: str) -> float:
+    """The group's relative MSE improvement from its summed score over ``count`` images (0: none)."""
+    mean = score_value / max(count, 1)
+    return 1.0 - (mean if score == "mse" else float(torch.exp(torch.tensor(mean))))
 
 
 def estimate_lenses(
@@ -168,6 +185,7 @@ def estimate_lenses(
     in_focus_max_radius_px: float,
     in_focus_tolerance: float = 0.0,
     refine: bool = True,
+    score: str = "patch_log",
 ) -> dict[int, LensEstimate]:
     """K per lens group and focus per image (see the module docstring).
 
@@ -181,6 +199,7 @@ def estimate_lenses(
         in_focus_tolerance: also in focus when the best blur improves the group's relative MSE by
             less than this fraction (0: off).
         refine: a second pass on a finer (K, focus) grid around the first pass's best.
+        score: how candidates are compared (:func:`image_scores`): ``patch_log`` or ``mse``.
     Returns:
         image index -> :class:`LensEstimate`.
     """
@@ -192,33 +211,36 @@ def estimate_lenses(
         span = disparity_span([evidence[i].disparity for i in images])
         K_c = K_ladder(span, patch_size)
         F_c = {i: focus_candidates(evidence[i].disparity) for i in images}
-        tables = {}
+        per_patch, reference, scores = {}, {}, {}
         for i in images:
             e = evidence[i]
-            _, _, tables[i] = grid_search_lens(e.sharp, e.disparity, e.observed, K_c, F_c[i], gamma=gamma)
-        mse_sharp = {i: float(tables[i][0].min()) for i in images}
-        coarse_scores = group_scores([tables[i] for i in images])
-        best_row = int(torch.argmin(coarse_scores))
-        relative_gain = 1.0 - float(coarse_scores[best_row]) / max(float(coarse_scores[0]), MIN_REFERENCE_MSE)
+            _, _, per_patch[i] = grid_search_lens(e.sharp, e.disparity, e.observed, K_c, F_c[i], gamma=gamma,
+                                                  per_patch=True)
+            reference[i] = per_patch[i][0, 0]  # K = 0: the unblurred field (the same for every focus)
+            scores[i] = image_scores(per_patch[i], reference[i], score)
+        mse_sharp = {i: float(reference[i].mean()) for i in images}
+        coarse = torch.stack([scores[i].min(dim=1).values for i in images]).sum(dim=0)  # (A,)
+        best_row = int(torch.argmin(coarse))
+        relative_gain = relative_gain_of(float(coarse[best_row]), len(images), score)
         K = float(K_c[best_row])
-        focus = {i: float(F_c[i][int(torch.argmin(tables[i][best_row]))]) for i in images}
-        mse = {i: float(tables[i][best_row].min()) for i in images}
+        focus = {i: float(F_c[i][int(torch.argmin(scores[i][best_row]))]) for i in images}
+        mse = {i: float(per_patch[i][best_row, int(torch.argmin(scores[i][best_row]))].mean()) for i in images}
         if refine and K > 0:
             K_fine = refined_K_candidates(K)
-            fine = {}
-            F_fine = {}
+            fine, F_fine = {}, {}
             for i in images:
                 e = evidence[i]
                 F_fine[i] = refined_focus_candidates(focus[i], F_c[i])
-                _, _, fine[i] = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, F_fine[i], gamma=gamma)
-            # the fine tables have no K = 0 row: score relative to the unblurred MSE of the coarse pass
-            scores = torch.zeros(K_fine.numel(), dtype=torch.float64)
-            for i in images:
-                scores += fine[i].min(dim=1).values.double() / max(mse_sharp[i], MIN_REFERENCE_MSE)
-            row = int(torch.argmin(scores))
+                _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, F_fine[i], gamma=gamma,
+                                               per_patch=True)
+                fine[i] = (table, image_scores(table, reference[i], score))
+            totals = torch.stack([fine[i][1].min(dim=1).values for i in images]).sum(dim=0)
+            row = int(torch.argmin(totals))
             K = float(K_fine[row])
-            focus = {i: float(F_fine[i][int(torch.argmin(fine[i][row]))]) for i in images}
-            mse = {i: float(fine[i][row].min()) for i in images}
+            for i in images:
+                column = int(torch.argmin(fine[i][1][row]))
+                focus[i] = float(F_fine[i][column])
+                mse[i] = float(fine[i][0][row, column].mean())
         radii = {i: max_radius(evidence[i].disparity, K, focus[i]) for i in images}
         median_radius = float(torch.tensor(sorted(radii.values())).median())
         in_focus = (K == 0.0 or (in_focus_max_radius_px > 0 and median_radius < in_focus_max_radius_px)

@@ -113,6 +113,7 @@ def grid_search_lens(
     *,
     gamma: float,
     chunk: int = 8,
+    per_patch: bool = False,
 ) -> tuple[float, float, Tensor]:
     """Best (K, focus disparity) for one image.
 
@@ -128,15 +129,17 @@ def grid_search_lens(
         K_candidates: (A,), focus_candidates: (B,).
         gamma: scatter gamma.
         chunk: candidate pairs per scatter call.
+        per_patch: return the table per patch, (A, B, M), instead of the mean over the patches.
     Returns:
-        (best K, best focus disparity, (A, B) table of mean squared errors).
+        (best K, best focus disparity (of the mean over patches), (A, B) table of mean squared errors,
+        or (A, B, M) with ``per_patch``).
     """
     M = sharp.shape[0]
     A, B = K_candidates.numel(), focus_candidates.numel()
     KK, FF = torch.meshgrid(K_candidates, focus_candidates, indexing="ij")
     pairs = torch.stack([KK.flatten(), FF.flatten()], dim=1)  # (A*B, 2)
     order = torch.argsort(pair_max_radius(disparity, pairs), stable=True)
-    errors = torch.empty(A * B, dtype=torch.float64)
+    errors = torch.empty(A * B, M, dtype=torch.float64)
     with torch.no_grad():
         for start in range(0, A * B, chunk):
             rows = order[start : start + chunk]
@@ -148,7 +151,9 @@ def grid_search_lens(
                 radius.reshape(c * M, *radius.shape[2:]),
                 gamma=gamma,
             ).reshape(c, M, *sharp.shape[1:])
-            errors[rows] = ((blurred - observed[None]) ** 2).mean(dim=(1, 2, 3, 4)).double()
-    table = errors.reshape(A, B)
-    best = int(torch.argmin(errors))
+            errors[rows] = ((blurred - observed[None]) ** 2).mean(dim=(2, 3, 4)).double()
+    table = errors.mean(dim=1).reshape(A, B)
+    best = int(torch.argmin(table))
+    if per_patch:
+        return float(pairs[best, 0]), float(pairs[best, 1]), errors.reshape(A, B, M)
     return float(pairs[best, 0]), float(pairs[best, 1]), table
