@@ -8,7 +8,8 @@ from typing import Any, Iterable
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from dofnerf.data.scenes.catalog import SCENE_NAMES
+from dofnerf.data.scenes.catalog import SCENE_NAMES, is_builtin_scene
+from dofnerf.dof.estimate import GROUP_MODES
 from dofnerf.errors import ConfigError
 
 
@@ -95,7 +96,8 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_positive_int(cfg, "data.factor")
     require_choice(cfg, "data.train_mix", ["alternate", "f4_obj", "f4_bak", "f11"])
     if cfg.data.kind == "builtin":
-        require_choice(cfg, "data.scene", SCENE_NAMES)
+        if not is_builtin_scene(str(_get(cfg, "data.scene"))):
+            require_choice(cfg, "data.scene", [*SCENE_NAMES, "proc-<seed>"])
         for key in ("data.width", "data.height", "data.num_views"):
             require_positive_int(cfg, key)
     if cfg.method.dof:
@@ -104,10 +106,14 @@ def validate_train_config(cfg: DictConfig) -> None:
         require_positive_float(cfg, "method.in_focus_radius_px", allow_zero=True)
         require_positive_int(cfg, "method.in_focus_patch_every", allow_zero=True)
         require_positive_float(cfg, "lens.lr")
-        require_positive_float(cfg, "lens.init_K", allow_zero=True)
-        require_positive_float(cfg, "lens.init_focus_disparity")
-        require_choice(cfg, "lens.init", ["data", "constant"])
-        require_choice(cfg, "lens.aperture_param", ["log", "softplus"])
+        require_positive_float(cfg, "lens.init_K", allow_zero=True, allow_none=True)
+        require_positive_float(cfg, "lens.init_focus_disparity", allow_none=True)
+        require_choice(cfg, "lens.fixed_at", ["estimate", "released"])
+        require_choice(cfg, "lens.optimizer", ["lazy_adam", "adam"])
+        require_choice(cfg, "lens.focus_param", ["softplus", "relu"])
+        require_choice(cfg, "lens.init", ["data", "constant", "truth"])
+        require_choice(cfg, "lens.groups", GROUP_MODES)
+        require_choice(cfg, "lens.aperture_param", ["log", "softplus", "relu"])
         require_positive_float(cfg, "lens.init_in_focus_tolerance", allow_zero=True)
         require_positive_float(cfg, "lens.init_in_focus_max_radius_px", allow_zero=True)
         require_positive_int(cfg, "lens.init_patches")

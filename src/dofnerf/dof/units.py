@@ -31,6 +31,25 @@ def legacy_disparity(t_ndc: Tensor) -> Tensor:
     return 1.0 / t_ndc.clamp_min(LEGACY_MIN_T_NDC) / LEGACY_DISPARITY_DIVISOR
 
 
+def legacy_lens_to_physical(K_legacy: float, focus_legacy: float, ndc_near: float = 1.0) -> tuple[float, float]:
+    """The physical-units lens that blurs like a legacy-units lens near its focus.
+
+    Legacy units (the released trainer): radius = K_l (g(d) - F_l) with g the legacy disparity of a
+    physical NDC disparity d, g(d) = 1 / (5 (1 - d ndc_near)). The physical focus is the d where
+    g(d) = F_l, and the physical K the slope of the legacy radius there (first order: equal blur next
+    to the focus, so a frozen released constant blurs as much in physical units):
+
+        t_F = 1 / (5 F_l),   d_F = (1 - t_F) / ndc_near,   K = K_l ndc_near / (5 t_F^2).
+
+    ``K_legacy`` is the aperture after the trainer's x10 (e.g. 0.5 raw -> 5). Raises ValueError when the
+    legacy focus lies outside the scene (t_F not in (0, 1]).
+    """
+    t_focus = 1.0 / (LEGACY_DISPARITY_DIVISOR * float(focus_legacy))
+    if not 0.0 < t_focus <= 1.0:
+        raise ValueError(f"legacy focus {focus_legacy} is outside the NDC scene (t = {t_focus:.3g})")
+    return float(K_legacy) * ndc_near / (LEGACY_DISPARITY_DIVISOR * t_focus**2), (1.0 - t_focus) / ndc_near
+
+
 def lens_disparity(disparity: Tensor, *, units: str, ndc_near: float = 1.0) -> Tensor:
     """The disparity the lens model works in: physical (unchanged) or the released code's legacy units.
 

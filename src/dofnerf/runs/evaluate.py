@@ -13,6 +13,7 @@ from torch import Tensor
 from dofnerf.api import Backbone, Rays
 from dofnerf.data.layout import KIND_BACKGROUND, KIND_FOREGROUND
 from dofnerf.data.rays import image_rays
+from dofnerf.dof.recovery import image_recovery, recovery_summary
 from dofnerf.dof.units import K_to_dataset, disparity_to_dataset
 from dofnerf.runs.load import load_run
 from dofnerf.runs.record import METRICS_FILE, MetricsRecord, Scores
@@ -120,18 +121,18 @@ def lens_report(module, scene) -> Optional[dict]:
             "units": "dataset" if units == "physical" else "legacy",
         }
         row["focus_distance"] = 1.0 / row["focus_disparity"] if row["focus_disparity"] > 0 else None
+        if module.lens_init_report and int(index) in module.lens_init_report:
+            row["group"] = module.lens_init_report[int(index)].get("group")
+            row["init_in_focus"] = module.lens_init_report[int(index)].get("in_focus")
         if truth is not None and units == "physical":
             t = truth[index]
             row["K_true"] = t.K_px_per_disparity
             row["focus_disparity_true"] = t.focus_disparity
-            if t.K_px_per_disparity:
-                row["K_rel_error"] = abs(row["K"] - t.K_px_per_disparity) / abs(t.K_px_per_disparity)
-            if t.focus_disparity is not None:
-                row["focus_disparity_abs_error"] = abs(row["focus_disparity"] - t.focus_disparity)
+            row.update(image_recovery(K=row["K"], focus_disparity=row["focus_disparity"], K_true=t.K_px_per_disparity,
+                                      focus_disparity_true=t.focus_disparity,
+                                      disparity_range=_true_disparity_range(scene, index)))
         rows.append(row)
-    summary: dict[str, Any] = {}
-    errs = [r["K_rel_error"] for r in rows if r.get("K_rel_error") is not None]
-    summary["K_mean_rel_error"] = float(sum(errs) / len(errs)) if errs else None
+    summary: dict[str, Any] = recovery_summary(rows) if truth is not None and units == "physical" else {}
     fg = [r["focus_disparity"] for r in rows if r["kind"] == KIND_FOREGROUND]
     bg = [r["focus_disparity"] for r in rows if r["kind"] == KIND_BACKGROUND]
     # foreground-focused images focus nearer: larger focus disparity than every background-focused one
@@ -140,6 +141,18 @@ def lens_report(module, scene) -> Optional[dict]:
     summary["scatter_skipped_in_focus"] = module.scatter_skipped
     summary["in_focus_ray_steps"] = module.in_focus_ray_steps
     return {"per_image": rows, "summary": summary, "init": module.lens_init_report}
+
+
+def _true_disparity_range(scene, index: int) -> Optional[tuple[float, float]]:
+    """(1/z_max, 1/z_min) of image ``index``'s true depth map in dataset units, or None without one."""
+    depth = (scene.extras or {}).get("depth")
+    if depth is None:
+        return None
+    z = depth[index].double() / float(scene.scale)  # working -> dataset units
+    z = z[torch.isfinite(z) & (z > 0)]
+    if z.numel() == 0:
+        return None
+    return float(1.0 / z.max()), float(1.0 / z.min())
 
 
 #: Rays per chunk when :func:`evaluate_stats` renders its view.

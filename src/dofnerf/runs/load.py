@@ -11,9 +11,18 @@ from omegaconf import DictConfig, OmegaConf
 from dofnerf.config import plain_config
 from dofnerf.data.from_config import load_scene_from_config
 from dofnerf.data.scene import scene_info_for
+from dofnerf.dof.estimate import lens_groups
 from dofnerf.errors import DofnerfError
 from dofnerf.runs.folder import check_checkpoint
 from dofnerf.train.module import DofNerfModule
+
+
+def lens_group_of_image(cfg: DictConfig, scene) -> Optional[list[int]]:
+    """The lens group of every image of ``scene`` under ``lens.groups``; None for a run without the DoF
+    plug-in. Runs saved before the key existed used one K per image."""
+    if not cfg.method.dof:
+        return None
+    return lens_groups(scene.kinds, str(cfg.lens.get("groups", "image")))[0]
 
 
 def run_config(run_dir: str | Path) -> DictConfig:
@@ -46,7 +55,8 @@ def load_run(run_dir: str | Path, checkpoint: Optional[str | Path] = None, devic
     path = Path(checkpoint) if checkpoint else best_checkpoint(run_dir)
     check_checkpoint(str(path))
     plain = plain_config(cfg, skip=("hydra", "run_name"))
-    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
+    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images,
+                           lens_group_of_image=lens_group_of_image(cfg, scene))
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     missing, unexpected = module.load_state_dict(ckpt["state_dict"], strict=False)
     if unexpected or [m for m in missing if not m.endswith("lens_initialised")]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
+from typing import Optional
 
 import lightning as L
 import torch
@@ -31,6 +32,7 @@ from dofnerf.runs.folder import (
     run_identity,
     save_config_copy,
 )
+from dofnerf.runs.load import lens_group_of_image
 from dofnerf.runs.machine import device_name, git_commit, peak_memory_mb, set_threads
 from dofnerf.runs.record import MetricsRecord, RunIdentity
 from dofnerf.runs.scores import LpipsScorer
@@ -39,13 +41,15 @@ from dofnerf.train.module import DofNerfModule
 from dofnerf.train.timing import timing_report
 
 
-def train_run(cfg: DictConfig) -> dict:
+def train_run(cfg: DictConfig, run_dir: Optional[Path] = None) -> dict:
     """Train (or resume), evaluate and write metrics.json; return its content (a finished run's
-    metrics, or ``{"status": "stopped", "steps": N}`` after ``train.stop_at_step``)."""
+    metrics, or ``{"status": "stopped", "steps": N}`` after ``train.stop_at_step``).
+
+    ``run_dir``: the run folder (default: Hydra's output folder, see :func:`resolve_run_dir`)."""
     validate_train_config(cfg)
     set_threads(cfg.get("threads"))
     quiet_lightning()
-    run_dir = resolve_run_dir(cfg)
+    run_dir = resolve_run_dir(cfg) if run_dir is None else Path(run_dir)
     identity = run_identity(cfg)
     finished = claim_run_folder(cfg, run_dir, identity)
     if finished is not None:
@@ -78,7 +82,8 @@ def train_run(cfg: DictConfig) -> dict:
     )
     datamodule.setup()
     plain = plain_config(cfg)
-    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images, identity=identity)
+    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images, identity=identity,
+                           lens_group_of_image=lens_group_of_image(cfg, scene))
 
     ckpt_path = find_resume_checkpoint(cfg, run_dir)
     if ckpt_path is not None:

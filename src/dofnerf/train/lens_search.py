@@ -1,10 +1,11 @@
-"""The data-driven lens initialisation at the start of the joint phase (``lens.init=data``).
+"""The lens initialisation at the start of the joint phase.
 
-For every training image the backbone renders a few patches all-in-focus (sharp colour and disparity);
-a grid search over (K, focus) (:mod:`dofnerf.dof.init`) picks the pair whose scatter of the sharp
-render best explains the observed patches, with the in-focus preferences of ``lens.init_*``. The
-found values are written into the lens parameters once; the module's ``lens_initialised`` flag (saved
-in checkpoints) keeps a resumed run from searching again.
+``lens.init=data``: for every training image the backbone renders a few patches all-in-focus (sharp
+colour and disparity, :func:`lens_evidence`); :func:`dofnerf.dof.estimate.estimate_lenses` then finds
+one K per lens group and a focus per image whose scatter of the sharp render best explains the observed
+patches, with the in-focus rules of ``lens.init_*``. ``lens.init=truth`` (an oracle for scenes with
+ground truth) writes the true lenses. The values are written into the lens parameters once; the
+module's ``lens_initialised`` flag (saved in checkpoints) keeps a resumed run from searching again.
 """
 
 from __future__ import annotations
@@ -16,15 +17,11 @@ import torch
 from torch import Tensor
 
 from dofnerf.data.rays import image_rays
-from dofnerf.dof.init import (
-    candidate_grid,
-    grid_search_lens,
-    pair_max_radius,
-    prefer_in_focus,
-    refined_focus_candidates,
-    refined_K_candidates,
-)
+from dofnerf.dof.estimate import ImageEvidence, estimate_lenses, summarise
+from dofnerf.dof.init import pair_max_radius
+from dofnerf.dof.lens import released_constant_lens
 from dofnerf.dof.units import lens_disparity
+from dofnerf.errors import DofnerfError
 
 
 def probe_anchors(height: int, width: int, patch: int, count: int) -> list[tuple[int, int]]:
@@ -53,74 +50,108 @@ def max_radius_px(lens, units: str, scene_info) -> Tensor:
 
 
 @torch.no_grad()
-def search_lens(module) -> Optional[dict]:
-    """Grid-search every training image's (K, focus) and write them into ``module.lens``.
-
-    Returns the per-image report (``{index: {K, focus_disparity, mse, mse_sharp,
-    best_blur_max_radius_px}}``), or None without a search (``lens.init`` other than ``data``).
-    """
-    cfg = module.cfg
-    if cfg["lens"]["init"] != "data":
-        return None
-    scene = module.datamodule.scene
-    P = int(cfg["train"]["patch_size"])
-    P = min(P, scene.height, scene.width)
-    gamma = float(cfg["method"]["gamma"])
-    units = cfg["method"]["units"]
-    chunk = int(cfg.get("eval", {}).get("chunk_rays", 8192))
-    tolerance = float(cfg["lens"].get("init_in_focus_tolerance", 0.0))
-    max_in_focus_radius = float(cfg["lens"].get("init_in_focus_max_radius_px", 0.0))
-    refine = bool(cfg["lens"].get("init_refine", False))
-    probe_patches = int(cfg["lens"].get("init_patches", 4))
-    report = {}
-    found_K, found_focus, ids = [], [], []
+def lens_evidence(module, scene, patch_size: int, patches: int) -> dict[int, ImageEvidence]:
+    """Training image index -> :class:`~dofnerf.dof.estimate.ImageEvidence`: ``patches`` patches of
+    ``patch_size`` px on a grid over each training image, rendered by ``module.backbone`` (evaluation
+    mode), with their disparity in the lens model's units and the observed patches."""
+    units = module.cfg["method"]["units"]
+    chunk = int(module.cfg.get("eval", {}).get("chunk_rays", 8192))
+    P = patch_size
+    anchors = probe_anchors(scene.height, scene.width, P, count=patches)
+    sel = torch.cat(
+        [(torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten() for y, x in anchors]
+    )
+    M = len(anchors)
     was_training = module.backbone.training
     module.backbone.eval()
+    evidence = {}
     for index in scene.train_ids.tolist():
         rays = image_rays(scene, index)
-        anchors = probe_anchors(scene.height, scene.width, P, count=probe_patches)
-        sel = torch.cat(
-            [
-                (torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten()
-                for y, x in anchors
-            ]
-        )
         out = module.backbone.render_rays_chunked(rays[sel].to(module.device), chunk=chunk)
-        M = len(anchors)
-        sharp = out.rgb.reshape(M, P, P, 3).float().cpu()
         disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=module.scene_info.ndc_near)
-        disparity = disparity.reshape(M, P, P)
-        observed = torch.stack([scene.images[index, y : y + P, x : x + P] for y, x in anchors]).float()
-        # legacy units: the candidates are in legacy disparity units already (K / k_factor in set_values)
-        K_c, F_c = candidate_grid(disparity, P)
-        _, _, table = grid_search_lens(sharp, disparity, observed, K_c, F_c, gamma=gamma)
-        sharp_mse = float(table[0].min())  # K_c[0] == 0: the unblurred field
-        best_K, best_focus = prefer_in_focus(table, K_c, F_c, tolerance=tolerance)
-        best_mse = float(table.min())
-        if refine and best_K > 0:
-            # second pass: a finer (K, focus) grid around the first pass's best
-            K_fine = refined_K_candidates(best_K)
-            F_fine = refined_focus_candidates(best_focus, F_c)
-            best_K, best_focus, fine = grid_search_lens(sharp, disparity, observed, K_fine, F_fine, gamma=gamma)
-            best_mse = float(fine.min())  # the chosen pair's MSE
-        best_radius = float((best_K * (disparity - best_focus)).abs().max())
-        if best_K > 0 and best_radius < max_in_focus_radius:
-            best_K = 0.0  # a blur under a pixel smooths the field's noise; it is not defocus
-        ids.append(index)
-        found_K.append(best_K)
-        found_focus.append(best_focus)
-        report[int(index)] = {"K": best_K, "focus_disparity": best_focus, "mse": best_mse, "mse_sharp": sharp_mse,
-                              "best_blur_max_radius_px": best_radius}
+        evidence[int(index)] = ImageEvidence(
+            sharp=out.rgb.reshape(M, P, P, 3).float().cpu(),
+            disparity=disparity.reshape(M, P, P),
+            observed=torch.stack([scene.images[index, y : y + P, x : x + P] for y, x in anchors]).float(),
+        )
     module.backbone.train(was_training)
+    return evidence
+
+
+@torch.no_grad()
+def search_lens(module) -> Optional[dict]:
+    """Estimate K per lens group and focus per image from the pretrained field and write them into
+    ``module.lens`` (``lens.init=data``); ``lens.init=truth`` writes the true lenses instead.
+
+    Returns the per-image report (``{index: {K, focus_disparity, group, mse, mse_sharp,
+    best_blur_max_radius_px, in_focus, group_gain, group_radius_px}}``), or None without a search
+    (``lens.init=constant`` or ``truth``).
+    """
+    lens_cfg = module.cfg["lens"]
+    if lens_cfg["init"] == "truth":
+        lens_from_truth(module)
+        return None
+    if lens_cfg["init"] != "data":
+        return None
+    scene = module.datamodule.scene
+    gamma = float(module.cfg["method"]["gamma"])
+    P = min(int(module.cfg["train"]["patch_size"]), scene.height, scene.width)
+    evidence = lens_evidence(module, scene, P, int(lens_cfg.get("init_patches", 4)))
+    groups = {i: int(module.lens.group_of_image[i]) for i in evidence}
+    estimates = estimate_lenses(
+        evidence, groups, gamma=gamma, patch_size=P,
+        in_focus_max_radius_px=float(lens_cfg.get("init_in_focus_max_radius_px", 0.0)),
+        in_focus_tolerance=float(lens_cfg.get("init_in_focus_tolerance", 0.0)),
+        refine=bool(lens_cfg.get("init_refine", False)),
+    )
+    ids = sorted(estimates)
     index_t = torch.tensor(ids, device=module.lens.raw_K.device)
     module.lens.set_values(
         index_t,
-        K=torch.tensor(found_K, device=index_t.device),
-        focus_disparity=torch.tensor(found_focus, device=index_t.device),
+        K=torch.tensor([estimates[i].K for i in ids], device=index_t.device),
+        focus_disparity=torch.tensor([estimates[i].focus_disparity for i in ids], device=index_t.device),
+        # Table 6's "fixed" rows: a frozen parameter is fixed at this estimate (lens.fixed_at=estimate)
+        frozen_too=str(lens_cfg.get("fixed_at", "estimate")) == "estimate",
     )
-    in_focus = sum(1 for K in found_K if K == 0.0)
-    blurred = sorted(K for K in found_K if K > 0.0)
-    median = f"{blurred[len(blurred) // 2]:.3g}" if blurred else "-"
-    print(f"lens init: {len(found_K)} training images searched; {in_focus} in focus (K = 0), "
-          f"median K of the others {median} (working units)", flush=True)
-    return report
+    print(f"lens init: {len(ids)} training images searched; {summarise(estimates)} (working units)", flush=True)
+    return {
+        int(i): {"K": e.K, "focus_disparity": e.focus_disparity, "group": e.group, "mse": e.mse,
+                 "mse_sharp": e.mse_sharp, "best_blur_max_radius_px": e.max_radius_px, "in_focus": e.in_focus,
+                 "group_gain": e.group_gain, "group_radius_px": e.group_radius_px}
+        for i, e in estimates.items()
+    }
+
+
+@torch.no_grad()
+def lens_from_truth(module) -> None:
+    """lens.init=truth: every training image's true K and focus, in working units; frozen parameters are
+    fixed at them too. DofnerfError without ground-truth lenses or in legacy units."""
+    scene = module.datamodule.scene
+    if scene.lens_truth is None or module.cfg["method"]["units"] != "physical":
+        raise DofnerfError("lens.init=truth needs a scene with ground-truth lenses (lens_truth.json) and "
+                           "method.units=physical")
+    ids, K, focus = [], [], []
+    for index in scene.train_ids.tolist():
+        truth = scene.lens_truth[index]
+        ids.append(index)
+        K.append(float(truth.K_px_per_disparity or 0.0) * float(scene.scale))
+        # an all-in-focus capture has no focus: any value does with K = 0
+        focus.append(float(truth.focus_disparity) / float(scene.scale) if truth.focus_disparity else 0.5)
+    index_t = torch.tensor(ids, device=module.lens.raw_K.device)
+    module.lens.set_values(index_t, K=torch.tensor(K, device=index_t.device),
+                           focus_disparity=torch.tensor(focus, device=index_t.device), frozen_too=True)
+    print(f"lens init: ground truth of {len(ids)} training images (lens.init=truth)", flush=True)
+
+
+def initial_lens_values(lens_cfg: dict, units: str, ndc_near: float) -> tuple[float, float]:
+    """(K, focus disparity) the lens starts from: ``lens.init_K`` / ``lens.init_focus_disparity``, where
+    null the released trainer's constant in the method's units (:func:`~dofnerf.dof.lens.released_constant_lens`).
+    ``lens.fixed_at=released`` makes a frozen parameter keep that constant (the data-driven estimate then
+    sets the learnable ones only)."""
+    released_K, released_focus = released_constant_lens(units, ndc_near)
+    K = lens_cfg.get("init_K")
+    focus = lens_cfg.get("init_focus_disparity")
+    if str(lens_cfg.get("fixed_at", "estimate")) == "released":
+        K = released_K if not lens_cfg.get("learn_aperture", True) else K
+        focus = released_focus if not lens_cfg.get("learn_focus", True) else focus
+    return (released_K if K is None else float(K)), (released_focus if focus is None else float(focus))

@@ -29,7 +29,7 @@ from dofnerf.dof.units import k_factor_for_units
 from dofnerf.errors import DofnerfError
 from dofnerf.runs.scores import psnr_from_mse
 from dofnerf.train.ema import ParameterEMA
-from dofnerf.train.lens_search import max_radius_px, search_lens
+from dofnerf.train.lens_search import initial_lens_values, max_radius_px, search_lens
 from dofnerf.train.optim import build_optimizer, set_learning_rates
 from dofnerf.train.step_plan import JOINT_RAYS, in_focus_images, plan_step, seed_step_rng, step_seed
 from dofnerf.train.timing import probe_scatter_cost, probe_steps, sync
@@ -44,9 +44,12 @@ class DofNerfModule(L.LightningModule):
         scene_info: passed to the backbone's constructor.
         num_images: number of images (lens parameters are per image).
         identity: the run's ``{"config_hash", "config"}``, saved in checkpoints.
+        lens_group_of_image: (num_images,) lens group of every image (images of a group share K; see
+            :mod:`dofnerf.dof.estimate`); None: one group per image.
     """
 
-    def __init__(self, cfg: dict, scene_info: SceneInfo, num_images: int, *, identity: Optional[dict] = None) -> None:
+    def __init__(self, cfg: dict, scene_info: SceneInfo, num_images: int, *, identity: Optional[dict] = None,
+                 lens_group_of_image: Optional[list[int]] = None) -> None:
         super().__init__()
         self.cfg = cfg
         # {"config_hash", "config"} of the run (runs/folder.py): saved in every checkpoint, so that a
@@ -66,15 +69,18 @@ class DofNerfModule(L.LightningModule):
         self.head: Optional[ScatterHead] = None
         if self.use_dof:
             lens_cfg = cfg["lens"]
+            init_K, init_focus = initial_lens_values(lens_cfg, method["units"], scene_info.ndc_near)
             self.lens = LensParams(
                 num_images,
-                init_K=float(lens_cfg["init_K"]),
-                init_focus_disparity=float(lens_cfg["init_focus_disparity"]),
+                init_K=init_K,
+                init_focus_disparity=init_focus,
                 learn_aperture=bool(lens_cfg["learn_aperture"]),
                 learn_focus=bool(lens_cfg["learn_focus"]),
                 k_factor=k_factor_for_units(method["units"]),
                 # runs saved before the key existed were trained with softplus (their raw_K is softplus's)
                 aperture_param=str(lens_cfg.get("aperture_param", "softplus")),
+                group_of_image=lens_group_of_image,
+                focus_param=str(lens_cfg.get("focus_param", "softplus")),
             )
             self.head = ScatterHead(
                 gamma=float(method["gamma"]),
@@ -103,7 +109,13 @@ class DofNerfModule(L.LightningModule):
     # optimiser: one param group per named group of the backbone, plus "lens" (train/optim.py)
     def configure_optimizers(self):
         lens_lr = self.cfg["lens"]["lr"] if self.lens is not None else 0.0
-        return build_optimizer(self.backbone, self.lens, self.cfg["train"], lens_lr)
+        lens_optimizer = str(self.cfg["lens"].get("optimizer", "adam")) if self.lens is not None else "adam"
+        return build_optimizer(self.backbone, self.lens, self.cfg["train"], lens_lr, lens_optimizer=lens_optimizer)
+
+    def _optimizer_list(self) -> list:
+        """The step's optimisers (Lightning's wrappers): one, or the field's and the lens's."""
+        optimizers = self.optimizers()
+        return list(optimizers) if isinstance(optimizers, (list, tuple)) else [optimizers]
 
     # ------------------------------------------------------------------------------------------------
     @property
@@ -120,12 +132,12 @@ class DofNerfModule(L.LightningModule):
     def training_step(self, batch: Any, batch_idx: int) -> Tensor:
         step = int(self.global_step)
         seed_step_rng(step_seed(self.cfg["seed"], step), self.device)
-        optimizer = self.optimizers()
-        raw_optimizer = optimizer.optimizer if hasattr(optimizer, "optimizer") else optimizer
+        optimizers = self._optimizer_list()
+        raw_optimizers = [o.optimizer if hasattr(o, "optimizer") else o for o in optimizers]
         phase = self.phase(step)
         if phase == JOINT and not bool(self.lens_initialised):
             self.initialise_lens()
-        lrs = set_learning_rates(raw_optimizer, step, self.cfg["train"], dof=self.use_dof)
+        lrs = set_learning_rates(raw_optimizers, step, self.cfg["train"], dof=self.use_dof)
         if self.backbone.on_train_step(step) and self.parameter_ema is not None:
             # the backbone rewrote its parameters (an upsampling): the averages restart from them
             self.parameter_ema.reset(self._averaged_tensors())
@@ -136,7 +148,8 @@ class DofNerfModule(L.LightningModule):
         loss, parts, psnr_value, label = self._loss(step, phase, device)
         sync(device)
         t2 = time.perf_counter()
-        optimizer.zero_grad(set_to_none=True)
+        for optimizer in optimizers:
+            optimizer.zero_grad(set_to_none=True)
         self.manual_backward(loss)
         sync(device)
         t3 = time.perf_counter()
@@ -145,7 +158,11 @@ class DofNerfModule(L.LightningModule):
         clip = self.cfg["train"].get("grad_clip")
         if clip:
             torch.nn.utils.clip_grad_norm_(self.parameters(), float(clip))
-        optimizer.step()
+        optimizers[0].step()
+        for raw in raw_optimizers[1:]:
+            # the lens optimiser steps unwrapped: Lightning counts every wrapped optimiser step as a global
+            # step, and the schedule is a function of the global step (one per training step)
+            raw.step()
         if self.parameter_ema is not None:
             self.parameter_ema.update(self._averaged_tensors())
         sync(device)
@@ -316,9 +333,9 @@ class DofNerfModule(L.LightningModule):
         return {k: v[0] for k, v in blurred.items()}, ran
 
     def initialise_lens(self) -> None:
-        """Start of the joint phase: per-image grid search of (K, focus) (lens.init=data,
-        :mod:`dofnerf.train.lens_search`), else keep the constants. Runs once; the flag is saved in
-        checkpoints."""
+        """Start of the joint phase: K per lens group and focus per image estimated from the pretrained
+        field (lens.init=data), the true lenses (lens.init=truth), else the constants
+        (:mod:`dofnerf.train.lens_search`). Runs once; the flag is saved in checkpoints."""
         assert self.lens is not None
         self.lens_initialised.fill_(True)
         report = search_lens(self)

@@ -13,11 +13,12 @@ the global step, so a resumed run continues with the right rates).
 
 from __future__ import annotations
 
-from typing import Any, Optional
+from typing import Any, Optional, Sequence
 
 import torch
 
 from dofnerf.api import Backbone
+from dofnerf.dof.lazy_adam import LazyAdam
 from dofnerf.dof.lens import LensParams
 from dofnerf.dof.schedule import field_base_lr, lr_at
 
@@ -71,13 +72,22 @@ def param_groups(backbone: Backbone, lens: Optional[LensParams], train, lens_lr:
     return groups
 
 
-def build_optimizer(backbone: Backbone, lens: Optional[LensParams], train, lens_lr: float) -> torch.optim.Adam:
-    """Adam over :func:`param_groups` (fused where :func:`fused_adam_supported`)."""
+def build_optimizer(backbone: Backbone, lens: Optional[LensParams], train, lens_lr: float, *,
+                    lens_optimizer: str = "adam") -> torch.optim.Optimizer | list[torch.optim.Optimizer]:
+    """Adam over :func:`param_groups` (fused where :func:`fused_adam_supported`). ``lens_optimizer=
+    "lazy_adam"`` gives the lens group its own :class:`~dofnerf.dof.lazy_adam.LazyAdam` (each image's
+    entries move only on the steps that draw it): then a list ``[field Adam, lens LazyAdam]``."""
     groups = param_groups(backbone, lens, train, lens_lr)
+    lens_groups = [g for g in groups if g["name"] == LENS_GROUP]
+    if lens_groups and lens_optimizer == "lazy_adam":
+        field_groups = [g for g in groups if g["name"] != LENS_GROUP]
+        return [torch.optim.Adam(field_groups, fused=fused_adam_supported(field_groups), **FRAMEWORK_ADAM),
+                LazyAdam(lens_groups, **FRAMEWORK_ADAM)]
     return torch.optim.Adam(groups, fused=fused_adam_supported(groups), **FRAMEWORK_ADAM)
 
 
-def set_learning_rates(optimizer: torch.optim.Optimizer, step: int, train, *, dof: bool) -> dict[str, float]:
+def set_learning_rates(optimizers: Sequence[torch.optim.Optimizer], step: int, train, *,
+                       dof: bool) -> dict[str, float]:
     """Set every group's rate for global ``step``; returns ``{group name: lr}``.
 
     Backbone groups: ``base_lr`` scaled by the phase's field rate (``train.joint_lr`` / ``train.lr`` in
@@ -88,7 +98,7 @@ def set_learning_rates(optimizer: torch.optim.Optimizer, step: int, train, *, do
     field_scale = field_base_lr(step, pre, lr=train["lr"], joint_lr=train.get("joint_lr"), dof=dof) / float(
         train["lr"])
     lrs = {}
-    for g in optimizer.param_groups:
+    for g in (g for optimizer in optimizers for g in optimizer.param_groups):
         if g["name"] == LENS_GROUP:
             g["lr"] = g["base_lr"]  # lens lr: constant
         else:
