@@ -46,7 +46,8 @@ def test_experiment_and_sweep_files_exist():
     assert set(_options("experiment")) >= {
         "paper/real_dof", "paper/synth_dof", "paper/synth_dof_dsnerf", "paper/synth_aif", "paper/ablation_room",
         "paper/ablation_camera", "bench/dof", "bench/dof_dsnerf", "bench/aif"}
-    assert set(_options("sweep")) == {f"{s}/tab{n}" for s in ("paper", "bench") for n in range(2, 7)}
+    assert set(_options("sweep")) == {f"{s}/tab{n}" for s in ("paper", "bench") for n in range(2, 7)} | {
+        "suite/tuning", "suite/evaluation", "search/lens"}
     assert set(_options("cell")) == {"nerf", "aperture_only", "focus_only", "both"}
 
 

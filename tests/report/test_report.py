@@ -19,8 +19,9 @@ from dofnerf.report.tables import fmt, load_reference, reference_path
 REPO = Path(__file__).resolve().parents[2]
 
 
-def _metrics(key, psnr, ssim, lpips, *, train_seconds=10.0, steps=100, render=0.5, lens=None):
+def _metrics(key, psnr, ssim, lpips, *, train_seconds=10.0, steps=100, render=0.5, lens=None, lens_search=None):
     method = "nerf" if key.row == "baseline" else "dof"
+    config = {"train": {"batch_rays": 512, "patch_size": 24}, "method": {"dof": method == "dof"}}
     flags = {"both": (True, True), "aperture_only": (True, False), "focus_only": (False, True)}.get(key.row, (None, None))
     return {
         "schema": 1, "status": "finished",
@@ -29,7 +30,8 @@ def _metrics(key, psnr, ssim, lpips, *, train_seconds=10.0, steps=100, render=0.
                      "learn_focus": flags[1], "profile": "smoke", "experiment": "bench/dof", "seed": 0},
         "metrics": {"psnr": psnr, "ssim": ssim, "lpips": lpips, "lpips_net": "alex",
                     "lpips_note": None if lpips is not None else "AlexNet weights not cached"},
-        "views": [], "steps": steps, "wall_seconds": train_seconds + 1, "train_seconds": train_seconds,
+        "config": config, "views": [], "steps": steps, "wall_seconds": train_seconds + 1,
+        "train_seconds": train_seconds, "lens_search_seconds": lens_search,
         "timing_ms": {"pretrain_step_ms": 1.0, "joint_step_ms": 2.0, "scatter_overhead_ratio": 1.5},
         "render_seconds_per_image": render, "peak_memory_mb": 100.0, "device": "cpu (test)",
         "curve": [{"step": 0, "wall_seconds": 0.0, "psnr": 10.0}, {"step": steps, "wall_seconds": train_seconds, "psnr": psnr}],
@@ -54,7 +56,8 @@ def tab6(tmp_path):
             "summary": {"K_mean_rel_error": 0.125, "focus_order_ok": True}}
     fixtures = {
         ("deep", "baseline"): _metrics(by["deep", "baseline"], 20.0, 0.70, 0.30, train_seconds=10.0),
-        ("deep", "both"): _metrics(by["deep", "both"], 22.5, 0.75, None, train_seconds=12.5, render=0.55, lens=lens),
+        ("deep", "both"): _metrics(by["deep", "both"], 22.5, 0.75, None, train_seconds=12.5, render=0.55, lens=lens,
+                                   lens_search=1.5),
         ("deep", "aperture_only"): _metrics(by["deep", "aperture_only"], 21.0, 0.80, 0.20),
         ("deep", "focus_only"): _metrics(by["deep", "focus_only"], 19.0, 0.60, 0.40),
         ("highlights", "baseline"): _metrics(by["highlights", "baseline"], 18.0, 0.5, 0.4),
@@ -104,6 +107,9 @@ def test_report_plots_cost_and_lens(tab6):
     cost = (out / "cost.md").read_text()
     # deep: NeRF 10 s / 100 steps = 100 ms, DoF 125 ms: +25.0%; render 0.5 vs 0.55 s: +10.0%
     assert "| 6 | deep | nerf | 100.00 | 125.00 | +25.0 |" in cost and "+10.0" in cost
+    # the lens search alone (1.5 s = 15 ms of each of the 100 steps) and the overhead without it; rays per
+    # step of NeRF (train.batch_rays) against DoF-NeRF's joint step (patch_size ** 2)
+    assert "| +25.0 | 1.50 | +10.0 | 512 | 576 |" in cost
     assert "57.9 ms/step" in cost  # the paper's 6h26min / 400k
     lens = (out / "lens.md").read_text()
     assert "| 6 | deep | both | nerf | 1 | 0.125 | 0.0200 | yes |" in lens

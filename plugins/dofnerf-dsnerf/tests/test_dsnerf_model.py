@@ -13,6 +13,8 @@ from dofnerf_dsnerf.model import (  # noqa: E402
     DEPTH_LAMBDA,
     SIGMA_MIN_RELATIVE,
     DSNeRFBackbone,
+    depth_mse_loss,
+    depth_mse_loss_reference,
     point_sigma,
     ray_termination_loss,
     ray_termination_loss_reference,
@@ -51,6 +53,18 @@ def test_loss_matches_reference():
         fast = ray_termination_loss(*args)
         ref = ray_termination_loss_reference(*args)
         assert torch.allclose(fast, ref, rtol=1e-10, atol=1e-12)
+
+
+def test_mse_loss_matches_reference_and_hand_value():
+    for seed in range(3):
+        w, t, _, target, point_w, _ = _random_problem(seed=seed)
+        assert torch.allclose(depth_mse_loss(w, t, target, point_w), depth_mse_loss_reference(w, t, target, point_w),
+                              rtol=1e-10, atol=1e-12)
+    # two rays by hand: t_hat = 0.5*0.2 + 0.5*0.6 = 0.4 (target 0.3, c = 2) and t_hat = 0.8 (target 0.8, c = 1)
+    w = torch.tensor([[0.5, 0.5], [0.0, 1.0]], dtype=torch.float64)
+    t = torch.tensor([[0.2, 0.6], [0.1, 0.8]], dtype=torch.float64)
+    loss = depth_mse_loss(w, t, torch.tensor([0.3, 0.8], dtype=torch.float64), torch.tensor([2.0, 1.0], dtype=torch.float64))
+    assert float(loss) == pytest.approx((2.0 * 0.1**2 + 0.0) / 2)
 
 
 def test_loss_gradcheck():
@@ -126,8 +140,9 @@ def test_extra_losses_terms_lambda_and_subsetting():
         model.extra_losses(None, {}, step=0)
 
 
-def test_depth_loss_alone_pulls_the_rendered_depth_to_the_target():
-    model = tiny(coarse_lambda=0.0, perturb=False).train()
+@pytest.mark.parametrize("depth_loss", ["mse", "kl"])
+def test_depth_loss_alone_pulls_the_rendered_depth_to_the_target(depth_loss):
+    model = tiny(coarse_lambda=0.0, perturb=False, depth_loss=depth_loss).train()
     entry = synthetic_batch_entry("sparse_depth", DEFAULT_SCENE, n=32)
     entry["t"] = torch.full((32,), 0.25)
     batch = {"sparse_depth": entry}
@@ -155,12 +170,14 @@ def test_config_composes_and_instantiates():
     model = instantiate(cfg.backbone, "backbone", scene_info=DEFAULT_SCENE)
     assert type(model) is DSNeRFBackbone and model.required_batch_keys == ("sparse_depth",)
     assert model.depth_lambda == 0.1 and model.coarse_lambda == 0.1 and model.max_depth_rays == 32
+    assert model.depth_loss == "mse"  # the released code's LLFF setting
     assert model.n_coarse == 8 and model.n_fine == 8  # the NeRF smoke sizes, inherited
     cfg = compose(["backbone=dsnerf", "profile=paper"])
     assert cfg.backbone.n_coarse == 64 and cfg.backbone.depth == 8 and cfg.backbone.max_depth_rays is None
 
 
-@pytest.mark.parametrize("bad", [dict(depth_lambda=-1.0), dict(sigma=0.0), dict(max_depth_rays=0), dict(coarse_lambda="x")])
+@pytest.mark.parametrize("bad", [dict(depth_lambda=-1.0), dict(sigma=0.0), dict(max_depth_rays=0), dict(coarse_lambda="x"),
+                                 dict(depth_loss="l1")])
 def test_bad_config_values(bad):
     with pytest.raises(ConfigError, match=f"backbone.{next(iter(bad))}="):
         tiny(**bad)

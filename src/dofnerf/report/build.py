@@ -18,6 +18,7 @@ from typing import Optional, Sequence
 from dofnerf.io import atomic_write_text
 from dofnerf.report.collect import TableRuns, collect
 from dofnerf.report.cost import cost_rows, lens_rows, render_cost_markdown, render_lens_markdown, write_cost_and_lens
+from dofnerf.report.findings import table_findings
 from dofnerf.report.plots import plot_backbones, plot_table
 from dofnerf.report.tables import Table, build_table, load_reference, render_markdown, write_table
 
@@ -42,6 +43,8 @@ def build_report(sweep_dir: str | Path, out_dir: Optional[str | Path] = None, ta
     ref = load_reference(reference)
     collected = collect(sweep_dir, tables=tables, suite=suite)
     built = [build_table(runs, ref) for runs in collected]
+    for table in built:
+        table.findings = table_findings(table, built)
     result = ReportResult(out_dir=out, tables=built, collected=collected)
     for table in built:
         result.files += write_table(table, out)
@@ -57,7 +60,7 @@ def build_report(sweep_dir: str | Path, out_dir: Optional[str | Path] = None, ta
         finished = sum(1 for r in table.rows if r.status == "finished")
         index.append(f"- Table {table.table}: {finished} of {len(table.rows)} cells finished, "
                      f"{len(table.problems)} missing or failed ([md](tab{table.table}.md), [tex](tab{table.table}.tex), "
-                     f"[csv](tab{table.table}.csv))")
+                     f"[csv](tab{table.table}.csv)){_findings_summary(table)}")
     plots = sorted(p.relative_to(out).as_posix() for p in result.files if p.suffix == ".png")
     index += [""] + [render_markdown(t) for t in built]
     index += [render_cost_markdown(cost_rows(collected)), render_lens_markdown(summary, images)]
@@ -65,3 +68,13 @@ def build_report(sweep_dir: str | Path, out_dir: Optional[str | Path] = None, ta
         index += ["## PSNR versus wall-clock time", ""] + [f"![{p}]({p})" for p in plots] + [""]
     result.files.append(atomic_write_text(out / "index.md", "\n".join(index)))
     return result
+
+
+def _findings_summary(table) -> str:
+    """``; the paper's findings: 1 of 2 hold`` (empty for a table without findings)."""
+    if not table.findings:
+        return ""
+    held = sum(1 for f in table.findings if f.holds)
+    unchecked = sum(1 for f in table.findings if f.holds is None)
+    extra = f", {unchecked} not checked" if unchecked else ""
+    return f"; the paper's findings: {held} of {len(table.findings)} hold{extra}"

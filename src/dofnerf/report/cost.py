@@ -46,6 +46,18 @@ def ms_per_step(metrics: MetricsRecord) -> Optional[float]:
     return seconds * 1000.0 / steps if seconds is not None and steps else None
 
 
+def rays_per_step(metrics: MetricsRecord, *, joint: bool) -> Optional[int]:
+    """Rays of one training step from the run's config: ``train.batch_rays``, or for a DoF-NeRF run's
+    joint steps the patch's ``train.patch_size ** 2``; None when the record has no config."""
+    train = (metrics.config or {}).get("train") or {}
+    method = (metrics.config or {}).get("method") or {}
+    if joint and method.get("dof"):
+        size = _num(train.get("patch_size"))
+        return int(size) ** 2 if size else None
+    rays = _num(train.get("batch_rays"))
+    return int(rays) if rays else None
+
+
 def overhead_percent(dof: Optional[float], base: Optional[float]) -> Optional[float]:
     """(dof / base - 1) * 100, None when either is unknown or base is not positive."""
     return (dof / base - 1.0) * 100.0 if dof is not None and base is not None and base > 0 else None
@@ -76,7 +88,16 @@ def cost_rows(tables: Sequence[TableRuns]) -> list[dict[str, Any]]:
                 "nerf_peak_mb": _num(b.peak_memory_mb), "dof_peak_mb": _num(d.peak_memory_mb),
                 "nerf_steps": b.steps, "dof_steps": d.steps,
             }
+            row["nerf_rays_per_step"] = rays_per_step(b, joint=False)
+            row["dof_joint_rays_per_step"] = rays_per_step(d, joint=True)
+            row["lens_search_s"] = _num(d.lens_search_seconds)
+            search_ms = (row["lens_search_s"] or 0.0) * 1000.0 / d.steps if d.steps else None
+            row["dof_ms_per_step_without_search"] = (row["dof_ms_per_step"] - search_ms
+                                                     if row["dof_ms_per_step"] is not None and search_ms is not None
+                                                     else None)
             row["train_overhead_pct"] = overhead_percent(row["dof_ms_per_step"], row["nerf_ms_per_step"])
+            row["train_overhead_without_search_pct"] = overhead_percent(row["dof_ms_per_step_without_search"],
+                                                                        row["nerf_ms_per_step"])
             row["render_overhead_pct"] = overhead_percent(row["dof_s_per_image"], row["nerf_s_per_image"])
             rows.append(row)
     return rows
@@ -89,7 +110,10 @@ def _f(value: Optional[float], spec: str, missing: str = "n/a") -> str:
 COST_COLUMNS = [
     ("Table", "table", "d"), ("Scene", "scene", "s"), ("Backbone", "backbone", "s"),
     ("NeRF ms/step", "nerf_ms_per_step", ".2f"), ("DoF-NeRF ms/step", "dof_ms_per_step", ".2f"),
-    ("train overhead %", "train_overhead_pct", "+.1f"), ("DoF pretrain ms/step", "dof_pretrain_step_ms", ".2f"),
+    ("train overhead %", "train_overhead_pct", "+.1f"), ("lens search s", "lens_search_s", ".2f"),
+    ("overhead without lens search %", "train_overhead_without_search_pct", "+.1f"),
+    ("NeRF rays/step", "nerf_rays_per_step", "d"), ("DoF joint rays/step", "dof_joint_rays_per_step", "d"),
+    ("DoF pretrain ms/step", "dof_pretrain_step_ms", ".2f"),
     ("DoF joint ms/step", "dof_joint_step_ms", ".2f"), ("scatter probe ratio", "scatter_overhead_ratio", ".3f"),
     ("NeRF s/image", "nerf_s_per_image", ".3f"), ("DoF-NeRF s/image", "dof_s_per_image", ".3f"),
     ("render overhead %", "render_overhead_pct", "+.1f"), ("NeRF peak MB", "nerf_peak_mb", ".0f"),
@@ -101,8 +125,11 @@ def render_cost_markdown(rows: Sequence[dict]) -> str:
     p = PAPER_COST
     lines = [
         "## Cost of training and rendering (supplement section 7)", "",
-        "ms/step = training seconds / steps over the whole run (both phases for DoF-NeRF); s/image = one "
-        "all-in-focus test view. Peak memory is GPU memory on CUDA, process RSS on CPU.", "",
+        "ms/step = training seconds / steps over the whole run (both phases for DoF-NeRF, the lens search "
+        "at the switch included; the scatter cost probe's timings are measurement and left out); lens "
+        "search s is that search alone; the overhead compares like with like only where NeRF's rays per "
+        "step equal DoF-NeRF's joint rays per step (patch size squared); s/image = one all-in-focus test "
+        "view. Peak memory is GPU memory on CUDA, process RSS on CPU.", "",
         f"Paper ({p['device']}, 400k steps): NeRF {p['nerf_ms_per_step']:.1f} ms/step, DoF-NeRF "
         f"{p['dof_ms_per_step']:.1f} ms/step ({overhead_percent(p['dof_ms_per_step'], p['nerf_ms_per_step']):+.1f}%); "
         f"rendering {p['nerf_s_per_image']:.2f} vs {p['dof_s_per_image']:.2f} s/image "
@@ -113,7 +140,8 @@ def render_cost_markdown(rows: Sequence[dict]) -> str:
     lines.append("| " + " | ".join(c[0] for c in COST_COLUMNS) + " |")
     lines.append("|" + "|".join("---" if spec == "s" else "---:" for _, _, spec in COST_COLUMNS) + "|")
     for row in rows:
-        cells = [str(row[k]) if spec in ("s", "d") else _f(row[k], spec) for _, k, spec in COST_COLUMNS]
+        cells = [("n/a" if row[k] is None else str(row[k])) if spec in ("s", "d") else _f(row[k], spec)
+                 for _, k, spec in COST_COLUMNS]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
 

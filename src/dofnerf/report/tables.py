@@ -25,6 +25,7 @@ from typing import Any, Optional, Sequence
 from dofnerf.errors import DofnerfError
 from dofnerf.io import atomic_write_text
 from dofnerf.report.collect import ROW_BASELINE, CellKey, TableRuns, summarise_keys
+from dofnerf.report.findings import render_findings
 
 METRICS = ("psnr", "ssim", "lpips")
 HIGHER_IS_BETTER = {"psnr": True, "ssim": True, "lpips": False}
@@ -120,6 +121,7 @@ class Table:
     notes: list[str]
     launch_command: Optional[str]
     varying_keys: list[str] = field(default_factory=list)
+    findings: list = field(default_factory=list)  # dofnerf.report.findings.Finding, set by the report step
 
 
 def _finite(value: Any) -> Optional[float]:
@@ -279,6 +281,7 @@ def render_markdown(table: Table) -> str:
     gains = gain_summary(table)
     if gains:
         lines += gains + [""]
+    lines += render_findings(table.findings)
     notes = sorted({r.lpips_note for r in table.rows if r.status == "finished" and r.ours["lpips"] is None and r.lpips_note})
     for note in notes:
         lines.append(f"LPIPS n/a: {note}")

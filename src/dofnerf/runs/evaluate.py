@@ -130,7 +130,7 @@ def lens_report(module, scene) -> Optional[dict]:
             row["focus_disparity_true"] = t.focus_disparity
             row.update(image_recovery(K=row["K"], focus_disparity=row["focus_disparity"], K_true=t.K_px_per_disparity,
                                       focus_disparity_true=t.focus_disparity,
-                                      disparity_range=_true_disparity_range(scene, index)))
+                                      disparity_range=true_disparity_range(scene, index)))
         rows.append(row)
     summary: dict[str, Any] = recovery_summary(rows) if truth is not None and units == "physical" else {}
     fg = [r["focus_disparity"] for r in rows if r["kind"] == KIND_FOREGROUND]
@@ -143,7 +143,7 @@ def lens_report(module, scene) -> Optional[dict]:
     return {"per_image": rows, "summary": summary, "init": module.lens_init_report}
 
 
-def _true_disparity_range(scene, index: int) -> Optional[tuple[float, float]]:
+def true_disparity_range(scene, index: int) -> Optional[tuple[float, float]]:
     """(1/z_max, 1/z_min) of image ``index``'s true depth map in dataset units, or None without one."""
     depth = (scene.extras or {}).get("depth")
     if depth is None:

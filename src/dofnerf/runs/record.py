@@ -6,7 +6,7 @@ The file's keys, in this order (existing runs and reports read them)::
     schema, status, identity{dataset, data_config, scene, train_mix, backbone, method, lens_row,
     learn_aperture, learn_focus, profile, experiment, seed, git_commit, config_hash, run_dir}, config,
     metrics{psnr, ssim, lpips, lpips_net, lpips_note}, views, steps, wall_seconds, train_seconds,
-    timing_ms, render_seconds_per_image, field_evals_per_ray, peak_memory_mb, device, threads, curve,
+    lens_search_seconds, probe_seconds, timing_ms, render_seconds_per_image, field_evals_per_ray, peak_memory_mb, device, threads, curve,
     lens [, reused_from]
 
 Its presence in a run folder means the run finished (it is written last, atomically). A file written by
@@ -75,6 +75,10 @@ class MetricsRecord:
     steps: Optional[int] = None
     wall_seconds: Optional[float] = None
     train_seconds: Optional[float] = None
+    lens_search_seconds: Optional[float] = None
+    """the lens initialisation at the switch to the joint phase (part of ``train_seconds``)"""
+    probe_seconds: Optional[float] = None
+    """the scatter cost probe's paired timings (measurement, not training: excluded from ``train_seconds``)"""
     timing_ms: dict = field(default_factory=dict)
     render_seconds_per_image: Optional[float] = None
     field_evals_per_ray: Optional[float] = None

@@ -62,14 +62,19 @@ class CurveCallback(L.Callback):
         self.points: list[dict] = []
         self.train_seconds = 0.0
         self._last: Optional[float] = None
+        self._probe_seen = 0.0
 
     def on_train_start(self, trainer, pl_module) -> None:
         self._last = time.perf_counter()
+        self._probe_seen = float(getattr(pl_module, "probe_seconds", 0.0))
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         now = time.perf_counter()
+        # the scatter cost probe is measurement, not training: its seconds stay out of the training time
+        probe = float(getattr(pl_module, "probe_seconds", 0.0))
         if self._last is not None:
-            self.train_seconds += now - self._last
+            self.train_seconds += max(0.0, now - self._last - (probe - self._probe_seen))
+        self._probe_seen = probe
         step = int(trainer.global_step)
         if self.num_views > 0 and (step % self.every == 0 or step == trainer.max_steps):
             self.evaluate(trainer, pl_module, step)

@@ -102,6 +102,10 @@ class DofNerfModule(L.LightningModule):
         self.scatter_ran = 0
         self.in_focus_ray_steps = 0
         self.lens_init_report: Optional[dict] = None
+        # seconds of the lens initialisation (training work) and of the scatter cost probe (measurement:
+        # the curve callback leaves it out of the training time); saved in checkpoints
+        self.lens_search_seconds: Optional[float] = None
+        self.probe_seconds = 0.0
         self._probe_inputs = None
         self._probe_at = probe_steps(cfg["train"]["steps"], cfg["train"]["pretrain_steps"])
 
@@ -174,7 +178,9 @@ class DofNerfModule(L.LightningModule):
         if self._probe_inputs is not None:
             if step in self._probe_at:
                 # at a few joint steps, time the same step with and without the scatter (a ratio in one run)
+                probe_started = time.perf_counter()
                 with_ms, without_ms = probe_scatter_cost(self, *self._probe_inputs, self.scatter_patch)
+                self.probe_seconds += time.perf_counter() - probe_started
                 self._record("probe_with_scatter_ms", with_ms)
                 self._record("probe_without_scatter_ms", without_ms)
             self._probe_inputs = None
@@ -338,7 +344,9 @@ class DofNerfModule(L.LightningModule):
         (:mod:`dofnerf.train.lens_search`). Runs once; the flag is saved in checkpoints."""
         assert self.lens is not None
         self.lens_initialised.fill_(True)
+        started = time.perf_counter()
         report = search_lens(self)
+        self.lens_search_seconds = time.perf_counter() - started
         if report is not None:
             self.lens_init_report = report
 
@@ -350,6 +358,8 @@ class DofNerfModule(L.LightningModule):
             "scatter_skipped": self.scatter_skipped,
             "in_focus_ray_steps": self.in_focus_ray_steps,
             "lens_init_report": self.lens_init_report,
+            "lens_search_seconds": self.lens_search_seconds,
+            "probe_seconds": self.probe_seconds,
             **(self.identity or {}),
         }
 
@@ -360,3 +370,5 @@ class DofNerfModule(L.LightningModule):
         self.scatter_skipped = int(extra.get("scatter_skipped", 0))
         self.in_focus_ray_steps = int(extra.get("in_focus_ray_steps", 0))
         self.lens_init_report = extra.get("lens_init_report")
+        self.lens_search_seconds = extra.get("lens_search_seconds")
+        self.probe_seconds = float(extra.get("probe_seconds") or 0.0)

@@ -1,7 +1,17 @@
 """DS-NeRF (Deng et al., "Depth-supervised NeRF: Fewer Views and Faster Training for Free", CVPR 2022)
-as a dofnerf backbone: the NeRF backbone plus DS-NeRF's ray-termination depth loss on sparse points.
+as a dofnerf backbone: the NeRF backbone plus a depth loss on sparse points, one of two
+(``depth_loss``):
 
-The loss (DS-NeRF Eq. 8-9, written here in its cross-entropy form). For a sparse point j seen by a
+- ``mse`` (the default: what the released code's LLFF configs train with, ``depth_loss = True``,
+  ``weighted_loss``): the squared error between the ray's expected termination ``sum_k w_k t_k`` and
+  the point's ``D_j``, weighted by the point weight c_j::
+
+      L_depth = lambda_D * mean_j [ c_j (sum_k w_jk t_jk - D_j)^2 ]
+
+- ``kl``: the paper's ray-termination loss (Eq. 8-9), below. In the released code it is a separate
+  option (``sigma_loss``) with its own weight (``sigma_lambda``); here it takes ``depth_lambda`` too.
+
+The KL loss (DS-NeRF Eq. 8-9, written here in its cross-entropy form). For a sparse point j seen by a
 training view, the ray r_j through its projection should terminate at the point's ray parameter
 ``D_j`` (``batch["sparse_depth"]["t"]``: NDC t for NDC scenes, the metric ray parameter otherwise).
 DS-NeRF models the target termination distribution as a Gaussian ``N(D_j, sigma_j^2)`` and minimises
@@ -20,7 +30,8 @@ normalised g always puts its mass on the samples nearest D_j.
 
 Constants (DS-NeRF's published settings):
 
-- ``lambda_D = 0.1`` (``depth_lambda`` in every LLFF config of the released code).
+- ``lambda_D = 0.1``: ``depth_lambda`` in every LLFF config of the released code, the weight of its
+  MSE depth loss (not of the KL loss, whose weight there is ``sigma_lambda``).
 - per-point weight ``c_j = 2 exp(-(e_j / mean e)^2)`` from the reprojection error e_j (pixels): the
   released code's ``load_colmap_depth``; dofnerf's data layer computes it
   (``dofnerf.data.samplers.ds_nerf_weights``) and hands it over as ``batch["sparse_depth"]["weight"]``.
@@ -47,7 +58,10 @@ from dofnerf.errors import ConfigError
 from dofnerf.ops.volume import sample_deltas
 
 DEPTH_LAMBDA = 0.1
-"""DS-NeRF's ``depth_lambda`` (LLFF configs of the released code)."""
+"""DS-NeRF's ``depth_lambda`` (LLFF configs of the released code): the weight of the MSE depth loss."""
+
+DEPTH_LOSSES = ("mse", "kl")
+"""The depth losses ``DSNeRFBackbone(depth_loss=...)`` accepts (see the module docstring)."""
 
 LOG_WEIGHT_EPS = 1e-10
 """Added to the rendering weights before the log: guards log(0) for samples the ray never reaches
@@ -123,12 +137,40 @@ def ray_termination_loss_reference(weights, t, t_far, target_t, point_weight, si
     return total / m
 
 
+def expected_termination(weights: Tensor, t: Tensor) -> Tensor:
+    """The ray's expected termination ``sum_k w_k t_k`` (ray-parameter units): (M, S), (M, S) -> (M,)."""
+    return (weights * t).sum(dim=-1)
+
+
+def depth_mse_loss(weights: Tensor, t: Tensor, target_t: Tensor, point_weight: Tensor) -> Tensor:
+    """The released code's weighted MSE depth loss (unweighted by lambda): mean_j c_j (t_hat_j - D_j)^2.
+
+    Args:
+        weights: (M, S) rendering weights; t: (M, S) their sample positions; target_t: (M,) D_j;
+        point_weight: (M,) c_j.
+    Returns:
+        scalar >= 0, differentiable w.r.t. ``weights``.
+    """
+    return (point_weight * (expected_termination(weights, t) - target_t) ** 2).mean()
+
+
+def depth_mse_loss_reference(weights, t, target_t, point_weight) -> Tensor:
+    """Slow float64 per-ray loop of :func:`depth_mse_loss` (for tests)."""
+    total = torch.zeros((), dtype=torch.float64)
+    m, s = weights.shape
+    for j in range(m):
+        t_hat = sum(weights[j, k].to(torch.float64) * float(t[j, k]) for k in range(s))
+        total = total + float(point_weight[j]) * (t_hat - float(target_t[j])) ** 2
+    return total / m
+
+
 class DSNeRFBackbone(NeRFBackbone):
     """NeRF (every :class:`~dofnerf.backbones.nerf.model.NeRFBackbone` argument) plus DS-NeRF's depth
     loss on the sparse-depth rays that the data layer provides as ``batch["sparse_depth"]``.
 
     Args:
-        depth_lambda: lambda_D (DS-NeRF: 0.1).
+        depth_loss: ``mse`` (the released code's LLFF setting) or ``kl`` (the paper's Eq. 8-9).
+        depth_lambda: lambda_D (DS-NeRF: 0.1, the weight of its MSE depth loss).
         coarse_lambda: weight of the same loss on the coarse network's weights (None: depth_lambda;
             0: fine only).
         sigma: Gaussian width at the mean reprojection error, in ray-parameter units (NDC t for NDC
@@ -143,6 +185,7 @@ class DSNeRFBackbone(NeRFBackbone):
     def __init__(
         self,
         *args: Any,
+        depth_loss: str = "mse",
         depth_lambda: float = DEPTH_LAMBDA,
         coarse_lambda: Optional[float] = None,
         sigma: float = 0.02,
@@ -150,6 +193,8 @@ class DSNeRFBackbone(NeRFBackbone):
         **nerf_kwargs: Any,
     ):
         super().__init__(*args, **nerf_kwargs)
+        if depth_loss not in DEPTH_LOSSES:
+            raise ConfigError(f"backbone.depth_loss={depth_loss!r}: expected one of {', '.join(DEPTH_LOSSES)}")
         for key, value in (("depth_lambda", depth_lambda), ("coarse_lambda", coarse_lambda)):
             if value is not None and (not isinstance(value, (int, float)) or isinstance(value, bool) or value < 0):
                 raise ConfigError(f"backbone.{key}={value!r}: expected a non-negative number")
@@ -157,6 +202,7 @@ class DSNeRFBackbone(NeRFBackbone):
             raise ConfigError(f"backbone.sigma={sigma!r}: expected a positive number (ray-parameter units)")
         if max_depth_rays is not None and (isinstance(max_depth_rays, bool) or not isinstance(max_depth_rays, int) or max_depth_rays < 1):
             raise ConfigError(f"backbone.max_depth_rays={max_depth_rays!r}: expected a positive integer or null")
+        self.depth_loss = depth_loss
         self.depth_lambda = float(depth_lambda)
         self.coarse_lambda = self.depth_lambda if coarse_lambda is None else float(coarse_lambda)
         self.sigma = float(sigma)
@@ -179,12 +225,13 @@ class DSNeRFBackbone(NeRFBackbone):
         sigma = point_sigma(point_weight, self.sigma)
         rendered = self(rays, training=self.training)
         ex = rendered.extras
-        losses = {
-            "depth": self.depth_lambda
-            * ray_termination_loss(ex["weights"], ex["t_samples"], rays.far, target_t, point_weight, sigma)
-        }
+
+        def loss(weights: Tensor, t: Tensor) -> Tensor:
+            if self.depth_loss == "mse":
+                return depth_mse_loss(weights, t, target_t, point_weight)
+            return ray_termination_loss(weights, t, rays.far, target_t, point_weight, sigma)
+
+        losses = {"depth": self.depth_lambda * loss(ex["weights"], ex["t_samples"])}
         if self.coarse_lambda > 0 and "coarse_weights" in ex:
-            losses["depth_coarse"] = self.coarse_lambda * ray_termination_loss(
-                ex["coarse_weights"], ex["coarse_t"], rays.far, target_t, point_weight, sigma
-            )
+            losses["depth_coarse"] = self.coarse_lambda * loss(ex["coarse_weights"], ex["coarse_t"])
         return losses
