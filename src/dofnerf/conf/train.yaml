@@ -5,8 +5,9 @@ defaults:
   - _self_
   - data: builtin
   - backbone: nerf
-  - method: dof
+  # lens before method: a method may set lens keys (method=dof_paper sets the released code's lens choices)
   - lens: learn_both
+  - method: dof
   - trainer: default
   - launcher: sequential
   - profile: cpu
@@ -30,6 +31,10 @@ force: false
 # A folder of finished runs (searched recursively): a run whose config hash equals one of them is
 # copied from it instead of trained (the bench sweeps set it, so cells shared by tables train once).
 reuse_from: null
+# Hyper-parameter search (lit/objective.py): a list of data.scene values to train this configuration on,
+# one after another; the app then returns their mean all-in-focus PSNR (what an Optuna sweep maximises).
+search:
+  scenes: null
 # torch threads (CPU); null = torch's default. Two processes training at once on 2 cores halve both.
 threads: null
 
