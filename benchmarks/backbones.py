@@ -1,4 +1,4 @@
-"""Speed against error of the backbones, measured in one invocation (issue 5's comparison).
+"""Speed against error of the backbones, measured in one invocation.
 
     python -m benchmarks.backbones [--out DIR] [--backbones nerf,grid] [--methods nerf,dof] [-- overrides]
 

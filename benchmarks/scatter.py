@@ -5,7 +5,7 @@ radius 2, 5, 10 and 20 px: forward and forward+backward time (float32), visits p
 one (target, offset) pair the gather evaluates: B H W times the number of offsets looped, clipped to the
 image), the FLOP floor (25 FLOP per forward visit) as achieved GFLOP/s, and the speed-up over the float64
 reference of Algorithm 1 (``scatter_defocus_reference``; only where it is affordable). Then the two
-targets of issue 2 with PASS/FAIL:
+targets with PASS/FAIL:
 
 1. float32 forward+backward of a 48x48 patch at max radius 8 at least 3x faster than a per-offset
    vectorised float64 NumPy implementation of the forward alone (:func:`numpy_forward`, below);
@@ -151,7 +151,7 @@ def run_table(device: str, quick: bool) -> None:
 
 
 def run_targets(device: str) -> bool:
-    print(f"\n### Targets (issue 2), {device}\n")
+    print(f"\n### Targets, {device}\n")
     ok = True
     rad, S = _inputs(48, 48, 8.0, device)
     a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()

@@ -4,7 +4,7 @@ A *backbone* turns a batch of rays into a :class:`RenderOutput`. Anything that m
 depth of field for free: the DoF plug-in (``dofnerf.dof``) consumes only ``rgb`` and ``disparity``
 rendered over a patch.
 
-Conventions (see DESIGN.md, "Units and conventions"):
+Conventions (README.md, "Units"):
 
 - colours are float32 in [0, 1], channels last;
 - ``disparity`` is metric inverse depth 1/z (z the depth along the camera's viewing axis) in the

@@ -26,10 +26,10 @@ VARIANTS = {
     "gamma4-legacy": ["method.gamma=4", "method.units=legacy"],
     # K = 8 px per unit disparity from the first joint step: |S| up to ~4 px on 8 x 8 patches
     "strong-blur": ["lens.init=constant", "lens.init_K=8", "lens.init_focus_disparity=0.9"],
-    # With the smoke profile's relu density, this seed's fine network starts dead (raw density < 0 at
-    # every sample: no gradient ever reaches it, its output stays black and the curve flat), so the
-    # variants above prove finiteness of a partly frozen field. softplus keeps every sample alive:
-    # here the field demonstrably learns (the curve moves) while the scatter runs.
+    # The smoke NeRF's density is already softplus (backbone_profile/nerf_smoke.yaml; with relu this
+    # seed's width-16 fine network starts dead: raw density < 0 at every sample, no gradient, a flat
+    # curve). These two set it explicitly, whatever the profile says, and assert that the field
+    # demonstrably learns (the curve moves) while the scatter runs.
     "live-field": ["backbone.density_activation=softplus"],
     "live-field-gamma4-legacy": ["backbone.density_activation=softplus", "method.gamma=4", "method.units=legacy"],
 }

@@ -31,7 +31,7 @@ force: false
 # A folder of finished runs (searched recursively): a run whose config hash equals one of them is
 # copied from it instead of trained (the bench sweeps set it, so cells shared by tables train once).
 reuse_from: null
-# Hyper-parameter search (lit/objective.py): a list of data.scene values to train this configuration on,
+# Hyper-parameter search (runs/objective.py): a list of data.scene values to train this configuration on,
 # one after another; the app then returns their mean all-in-focus PSNR (what an Optuna sweep maximises).
 search:
   scenes: null
@@ -54,7 +54,7 @@ train:
   sparse_batch_rays: 512  # depth-supervised backbones (DS-NeRF): sparse-depth rays per step
   adam_betas: null      # Adam (beta1, beta2) of the backbone's groups; null = the backbone's adam_defaults() or (0.9, 0.999)
   adam_eps: null        # Adam eps of the backbone's groups; null = the backbone's adam_defaults() or 1e-8
-  ema_decay: null       # evaluate an exponential moving average of the backbone's parameters with this decay (lit/ema.py); null = off
+  ema_decay: null       # evaluate an exponential moving average of the backbone's parameters with this decay (train/ema.py); null = off
   group_lr: {}          # per parameter-group learning rates, e.g. train.group_lr.decoder=1e-3 (default: train.lr or the backbone's default_lrs())
   stop_at_step: null    # stop (with a checkpoint) after this step; rerun the same command to resume
 

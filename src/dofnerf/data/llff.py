@@ -12,7 +12,7 @@ Optional extras read when present (written by the built-in scene generator and b
 - ``sparse_points.npz``: COLMAP points (``xyz``, ``error``, ``vis_point``, ``vis_image``) in the
   frame of the poses in ``poses_bounds.npy`` (see :mod:`dofnerf.data.colmap`).
 
-LLFF conventions as the reference loaders use them (REFERENCE_NOTES.md): poses are turned into
+LLFF conventions as the LLFF and DoF-NeRF reference loaders use them: poses are turned into
 OpenGL axes [right, up, backwards]; the scene is scaled by ``1 / (bd_factor * min near bound)`` so
 that the nearest content sits at ``1 / bd_factor`` and the NDC near plane is 1; then the poses are
 recentred on their average pose (``recenter_poses``). ``SceneData.scale`` is the scale factor, so

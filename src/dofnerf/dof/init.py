@@ -2,8 +2,8 @@
 
 The radius |K (d - d_F)| is symmetric about d_F, so a focus on the wrong side of the scene explains a
 blurred background almost as well; with every image initialised to the same constants about a third of
-the background-focused images settle on a foreground-side focus (REFERENCE_NOTES.md, "Lens
-identifiability"). Instead, for every training image, a grid search over (K, focus disparity) picks the
+the background-focused images settle on a foreground-side focus (docs/method.md, "Lens
+estimation"). Instead, for every training image, a grid search over (K, focus disparity) picks the
 pair whose scatter of patches rendered by the pretrained field best explains the observed patches.
 """
 

@@ -1,6 +1,6 @@
 """The differentiable scatter of DoF-NeRF (Algorithm 1), written as an exact, deterministic gather.
 
-Algorithm 1 (supplement; REFERENCE_NOTES "Scatter"): every source pixel i with radius r_i = |S_i| visits
+Algorithm 1 (the paper's supplement): every source pixel i with radius r_i = |S_i| visits
 the square window of half-width ``floor(r_i) + 1`` around itself (targets outside the image are
 dropped) and adds the weight
 

@@ -1,7 +1,7 @@
 """Volume rendering along rays: density activation, interval lengths, alpha, weights, compositing.
 
 All functions are pure (tensors in, tensors out), work in any floating dtype and on any device, and
-keep every output finite on the hard cases listed in REFERENCE_NOTES.md ("Numerical traps"): rays
+keep every output finite on the numerical hard cases (docs/reliability.md): rays
 in empty space (acc = 0), opaque samples (alpha = 1), exp overflow of the density, 1/depth near 0.
 
 Shapes: N rays, S samples per ray, C channels. The sample at ``t[:, i]`` stands for the interval

@@ -163,7 +163,7 @@ class PlainProgressLog(L.Callback):
 
 
 class StopAtStep(L.Callback):
-    """Stop training after global step ``step`` (``train.stop_at_step``: split a run over sessions)."""
+    """Stop training after global step ``step`` (``train.stop_at_step``: split a run over several launches)."""
 
     def __init__(self, step: int) -> None:
         self.step = int(step)

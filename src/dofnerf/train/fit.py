@@ -76,7 +76,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path, curve: CurveCallback) -> L.Tra
         default_root_dir=str(run_dir),
         callbacks=callbacks,
         logger=[
-            # one CSV folder per session (a resumed run must not overwrite the earlier session's log)
+            # one CSV folder per launch (a resumed run must not overwrite the earlier launch's log)
             CSVLogger(str(run_dir), name="logs", version=f"csv-{len(list((run_dir / 'logs').glob('csv-*')))}"),
             TensorBoardLogger(str(run_dir), name="logs", version="tb", default_hp_metric=False),
         ],

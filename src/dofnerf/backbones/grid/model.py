@@ -6,9 +6,9 @@ coarse-to-fine schedule: a *density* field with few channels, read at every samp
 batch of rays (docs/backbones.md has the design and the figures):
 
 1. sampler pass: ``num_coarse_samples`` stratified intervals on [near, far]. Their density comes from
-   the main density field itself, forward only, without gradient (``sampler: field``, the default since
-   the seventh session: no second grid, 9% less time per step than the proposal grid and within
-   0.03 dB of it from step 400 on with parameter averages, docs/backbones.md) or from a tiny
+   the main density field itself, forward only, without gradient (``sampler: field``, the default:
+   no second grid, 9% less time per step than the proposal grid and within 0.03 dB of it from step
+   400 on with parameter averages, docs/backbones.md) or from a tiny
    density-only proposal grid trained with the interlevel loss (``sampler: proposal``, mip-NeRF 360).
    Midpoints in unoccupied cells get density 0 without a lookup;
 2. main samples: ``num_samples`` intervals drawn by inverse-CDF sampling of the sampler's weights, a

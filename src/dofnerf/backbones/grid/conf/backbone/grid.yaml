@@ -1,9 +1,11 @@
 # Fast grid backbone (docs/backbones.md): two multi-scale tri-plane fields (K-Planes style), a density
 # field read at every sample and an appearance field read where samples contribute, small MLP heads, an
-# occupancy grid that skips empty space, and a tiny density-only proposal grid trained with the
-# interlevel loss instead of a second full field. NDC space for forward-facing scenes. The framework
+# occupancy grid that skips empty space, and importance sampling from a forward-only pass of the
+# density field itself (sampler: field; sampler: proposal uses a tiny density-only proposal grid trained
+# with the interlevel loss instead). NDC space for forward-facing scenes. The framework
 # adds scene_info at instantiate time. Only constructor arguments live here; the suggested learning
-# rates per parameter group (field / decoder / proposal) come from GridBackbone.default_lrs().
+# rates per parameter group (field / decoder, and proposal with sampler: proposal) come from
+# GridBackbone.default_lrs().
 _target_: dofnerf.backbones.grid.model.GridBackbone
 # tri-plane fields: final resolution per scale, each (base_resolution - 1) * 2**k + 1
 resolutions: [17, 65]
