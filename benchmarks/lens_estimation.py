@@ -30,6 +30,7 @@ import torch
 #: Estimator variants: name -> estimate_lenses keyword overrides (plus ``groups``, the lens-groups mode).
 VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
+    "fast": {"search": "fast"},
     "mse": {"score": "mse"},
     "tolerance0": {"in_focus_tolerance": 0.0},
     "radius05": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 0.5},

@@ -79,19 +79,22 @@ def test_image_scores_mse_and_patch_log():
     assert relative_gain_of(float(mse[1, 0]), 1, "mse") == pytest.approx(1 / 6)
 
 
-def test_a_shared_aperture_is_recovered_with_each_images_focus():
+@pytest.mark.parametrize("search", ["full", "fast"])
+def test_a_shared_aperture_is_recovered_with_each_images_focus(search):
     """Foreground-focused images blurred over most of the patch and background-focused ones with a
-    small blurred region share one K: the group recovers it, and every image's focus."""
+    small blurred region share one K: the group recovers it, and every image's focus (``fast``: the K
+    search sees 6 of the 9 images, the other 3 get their focus at the group's K)."""
     g = torch.Generator().manual_seed(0)
     K_true, near, far = 20.0, 0.5, 0.1  # 8 px of blur between the layers
     evidence, truth = {}, {}
-    for i in range(6):
+    for i in range(9):
         fg_focused = i % 2 == 0
         focus = near if fg_focused else far
         evidence[i] = _image(g, K=K_true, focus=focus, near_fraction=0.75 if fg_focused else 0.2, noise=0.02)
         truth[i] = focus
     groups = {i: 0 for i in evidence}
-    estimates = estimate_lenses(evidence, groups, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0)
+    estimates = estimate_lenses(evidence, groups, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0,
+                                search=search)
     K = estimates[0].K
     assert all(e.K == K for e in estimates.values()) and not estimates[0].in_focus
     assert K == pytest.approx(K_true, rel=0.15)
@@ -125,6 +128,35 @@ def test_per_image_search_misjudges_a_small_blurred_region_that_the_group_gets_r
     assert alone[2].in_focus or abs(alone[2].K - 20.0) > abs(grouped[2].K - 20.0)
     assert not grouped[2].in_focus
     assert abs(grouped[2].focus_disparity - 0.1) < 0.04
+
+
+def test_spread_subset_keeps_both_kinds_and_fast_search_skips_the_large_rungs(monkeypatch):
+    from dofnerf.dof import estimate
+
+    assert estimate.spread_subset(list(range(10)), 4) == [0, 2, 5, 7]
+    assert estimate.spread_subset([3, 4], 6) == [3, 4] and estimate.spread_subset([1, 2], None) == [1, 2]
+    g = torch.Generator().manual_seed(1)
+    evidence = {i: _image(g, K=2.0, focus=0.5 if i % 2 == 0 else 0.1, near_fraction=0.5, noise=0.01) for i in range(4)}
+    seen = []
+    original = estimate.grid_search_lens
+
+    def spy(sharp, disparity, observed, K_candidates, focus_candidates, **kw):
+        seen.append(float(K_candidates.max()))
+        return original(sharp, disparity, observed, K_candidates, focus_candidates, **kw)
+
+    monkeypatch.setattr(estimate, "grid_search_lens", spy)
+    top = float(K_ladder(0.4, PATCH).max())
+    estimate.estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=0.5,
+                             search="full")
+    assert max(seen) == pytest.approx(top)  # the full search scores the ladder's top rung
+    seen.clear()
+    fast = estimate.estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH,
+                                    in_focus_max_radius_px=0.5, search="fast")
+    assert max(seen) <= top / 2  # a small true K: the climb stops two rungs past it, before the top
+    assert fast[0].K == pytest.approx(2.0, rel=0.3)
+    with pytest.raises(ValueError, match="search"):
+        estimate.estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH,
+                                 in_focus_max_radius_px=0.5, search="slow")
 
 
 def test_a_sharp_group_seen_by_a_noisy_field_is_in_focus():

@@ -264,8 +264,9 @@ def test_run_config_without_aperture_param_loads_as_softplus(tmp_path):
 
 def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_path):
     """Backbone groups get Backbone.adam_defaults() (the grid: instant-ngp's beta2 0.99, eps 1e-15) unless
-    train.adam_betas / train.adam_eps say otherwise; the lens group keeps the framework's settings;
-    Adam runs fused on CPU."""
+    train.adam_betas / train.adam_eps say otherwise; the lens group keeps the framework's settings (in its
+    own LazyAdam under lens.optimizer=lazy_adam, the default; in the field's Adam under lens.optimizer=adam);
+    the field's Adam runs fused on CPU."""
     from dofnerf.config import plain_config
     from dofnerf.data.from_config import load_scene_from_config
     from dofnerf.data.scene import scene_info_for
@@ -277,12 +278,20 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
         scene = load_scene_from_config(cfg.data)
         module = DofNerfModule(plain_config(cfg, skip=("hydra", "run_name")), scene_info_for(scene),
                                scene.num_images)
-        opt = module.configure_optimizers()
-        assert opt.defaults["fused"]
-        return {g["name"]: (tuple(g["betas"]), g["eps"]) for g in opt.param_groups}
+        from dofnerf.dof.lazy_adam import LazyAdam
+
+        optimizers = module.configure_optimizers()
+        optimizers = optimizers if isinstance(optimizers, list) else [optimizers]
+        assert optimizers[0].defaults["fused"]
+        lens_adam = "lens.optimizer=adam" in overrides
+        assert len(optimizers) == (1 if lens_adam else 2)
+        if not lens_adam:
+            assert isinstance(optimizers[1], LazyAdam) and [g["name"] for g in optimizers[1].param_groups] == ["lens"]
+        return {g["name"]: (tuple(g["betas"]), g["eps"]) for o in optimizers for g in o.param_groups}
 
     nerf = groups()
     assert set(nerf.values()) == {(FRAMEWORK_ADAM["betas"], FRAMEWORK_ADAM["eps"])}
+    assert groups("lens.optimizer=adam") == nerf
     grid = groups("backbone=grid")
     assert grid["lens"] == (FRAMEWORK_ADAM["betas"], FRAMEWORK_ADAM["eps"])
     assert {v for k, v in grid.items() if k != "lens"} == {((0.9, 0.99), 1e-15)}

@@ -9,7 +9,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from dofnerf.data.scenes.catalog import SCENE_NAMES, is_builtin_scene
-from dofnerf.dof.estimate import GROUP_MODES
+from dofnerf.dof.estimate import GROUP_MODES, SEARCHES
 from dofnerf.errors import ConfigError
 
 
@@ -113,6 +113,7 @@ def validate_train_config(cfg: DictConfig) -> None:
         require_choice(cfg, "lens.focus_param", ["softplus", "relu"])
         require_choice(cfg, "lens.init", ["data", "constant", "truth"])
         require_choice(cfg, "lens.groups", GROUP_MODES)
+        require_choice(cfg, "lens.init_search", SEARCHES)
         require_choice(cfg, "lens.aperture_param", ["log", "softplus", "relu"])
         require_positive_float(cfg, "lens.init_in_focus_tolerance", allow_zero=True)
         require_positive_float(cfg, "lens.init_in_focus_max_radius_px", allow_zero=True)

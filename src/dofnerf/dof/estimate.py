@@ -176,6 +176,39 @@ def relative_gain_of(score_value: float, count: int, score: str) -> float:
     return 1.0 - (mean if score == "mse" else float(torch.exp(torch.tensor(mean))))
 
 
+#: How the group's K is searched (``lens.init_search``): ``full`` (every image, every rung of the K
+#: ladder) or ``fast`` (see :func:`estimate_lenses`).
+SEARCHES = ("full", "fast")
+#: ``fast`` search: images of a group that the K search uses (spread over the group); the others get
+#: their focus at the found K.
+FAST_SEARCH_IMAGES = 6
+#: ``fast`` search: rungs of the K ladder past the best one, each scoring worse, after which the
+#: ascending K search stops (the scatter's cost grows with the square of the radius, so the large
+#: rungs are the expensive ones).
+FAST_SEARCH_PATIENCE = 2
+
+
+def spread_subset(images: Sequence[int], count: Optional[int]) -> list[int]:
+    """``count`` of ``images`` evenly spread over the list (all of them when ``count`` is None or not
+    smaller): in the alternate layout neighbours have different focus, so both kinds are kept."""
+    images = list(images)
+    if count is None or count >= len(images):
+        return images
+    step = len(images) / count
+    return [images[int(i * step)] for i in range(count)]
+
+
+def _rung_scores(evidence, images, K_rung: Tensor, F_c, reference, gamma: float, score: str):
+    """Per image, (1, B, M) per-patch MSEs and (1, B) scores of one K rung (every focus candidate)."""
+    tables, scores = {}, {}
+    for i in images:
+        e = evidence[i]
+        _, _, tables[i] = grid_search_lens(e.sharp, e.disparity, e.observed, K_rung, F_c[i], gamma=gamma,
+                                           per_patch=True)
+        scores[i] = image_scores(tables[i], reference[i], score)
+    return tables, scores
+
+
 def estimate_lenses(
     evidence: Mapping[int, ImageEvidence],
     groups: Mapping[int, int],
@@ -186,6 +219,7 @@ def estimate_lenses(
     in_focus_tolerance: float = 0.0,
     refine: bool = True,
     score: str = "patch_log",
+    search: str = "full",
 ) -> dict[int, LensEstimate]:
     """K per lens group and focus per image (see the module docstring).
 
@@ -200,9 +234,16 @@ def estimate_lenses(
             less than this fraction (0: off).
         refine: a second pass on a finer (K, focus) grid around the first pass's best.
         score: how candidates are compared (:func:`image_scores`): ``patch_log`` or ``mse``.
+        search: ``full``: every image of the group scores every (K, focus) candidate. ``fast``: the K
+            search uses :data:`FAST_SEARCH_IMAGES` images of the group (:func:`spread_subset`) and climbs
+            the K ladder from 0, stopping :data:`FAST_SEARCH_PATIENCE` worse rungs past the best; every
+            image then gets its focus (coarse, then refined) at the group's K.
     Returns:
         image index -> :class:`LensEstimate`.
     """
+    if search not in SEARCHES:
+        raise ValueError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
+    fast = search == "fast"
     members: dict[int, list[int]] = {}
     for index in evidence:
         members.setdefault(int(groups[index]), []).append(int(index))
@@ -211,36 +252,65 @@ def estimate_lenses(
         span = disparity_span([evidence[i].disparity for i in images])
         K_c = K_ladder(span, patch_size)
         F_c = {i: focus_candidates(evidence[i].disparity) for i in images}
-        per_patch, reference, scores = {}, {}, {}
-        for i in images:
+        searched = spread_subset(images, FAST_SEARCH_IMAGES if fast else None)
+        per_patch: dict[int, list[Tensor]] = {i: [] for i in searched}
+        scores: dict[int, list[Tensor]] = {i: [] for i in searched}
+        reference = {}
+        for i in searched:  # K = 0 (rung 0): the unblurred field, the same for every focus
             e = evidence[i]
-            _, _, per_patch[i] = grid_search_lens(e.sharp, e.disparity, e.observed, K_c, F_c[i], gamma=gamma,
-                                                  per_patch=True)
-            reference[i] = per_patch[i][0, 0]  # K = 0: the unblurred field (the same for every focus)
-            scores[i] = image_scores(per_patch[i], reference[i], score)
-        mse_sharp = {i: float(reference[i].mean()) for i in images}
-        coarse = torch.stack([scores[i].min(dim=1).values for i in images]).sum(dim=0)  # (A,)
-        best_row = int(torch.argmin(coarse))
-        relative_gain = relative_gain_of(float(coarse[best_row]), len(images), score)
-        K = float(K_c[best_row])
-        focus = {i: float(F_c[i][int(torch.argmin(scores[i][best_row]))]) for i in images}
-        mse = {i: float(per_patch[i][best_row, int(torch.argmin(scores[i][best_row]))].mean()) for i in images}
+            _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_c[:1], F_c[i][:1], gamma=gamma,
+                                           per_patch=True)
+            reference[i] = table[0, 0]
+        totals, best_rung, worse = [], 0, 0
+        for rung in range(K_c.numel()):
+            tables, rung_scores = _rung_scores(evidence, searched, K_c[rung : rung + 1], F_c, reference, gamma, score)
+            for i in searched:
+                per_patch[i].append(tables[i][0])
+                scores[i].append(rung_scores[i][0])
+            totals.append(float(sum(rung_scores[i][0].min() for i in searched)))
+            if totals[-1] < totals[best_rung]:
+                best_rung, worse = rung, 0
+            elif rung > best_rung:
+                worse += 1
+                if fast and worse >= FAST_SEARCH_PATIENCE:
+                    break
+        relative_gain = relative_gain_of(totals[best_rung], len(searched), score)
+        K = float(K_c[best_rung])
+        focus = {i: float(F_c[i][int(torch.argmin(scores[i][best_rung]))]) for i in searched}
+        mse = {i: float(per_patch[i][best_rung][int(torch.argmin(scores[i][best_rung]))].mean()) for i in searched}
         if refine and K > 0:
             K_fine = refined_K_candidates(K)
             fine, F_fine = {}, {}
-            for i in images:
+            for i in searched:
                 e = evidence[i]
                 F_fine[i] = refined_focus_candidates(focus[i], F_c[i])
                 _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, F_fine[i], gamma=gamma,
                                                per_patch=True)
                 fine[i] = (table, image_scores(table, reference[i], score))
-            totals = torch.stack([fine[i][1].min(dim=1).values for i in images]).sum(dim=0)
-            row = int(torch.argmin(totals))
+            row = int(torch.argmin(torch.stack([fine[i][1].min(dim=1).values for i in searched]).sum(dim=0)))
             K = float(K_fine[row])
-            for i in images:
+            for i in searched:
                 column = int(torch.argmin(fine[i][1][row]))
                 focus[i] = float(F_fine[i][column])
                 mse[i] = float(fine[i][0][row, column].mean())
+        mse_sharp = {i: float(reference[i].mean()) for i in searched}
+        for i in images:
+            if i in focus:
+                continue
+            # not in the K search: the focus at the group's K (coarse candidates, then a finer ladder)
+            e = evidence[i]
+            _, _, sharp_table = grid_search_lens(e.sharp, e.disparity, e.observed, K_c[:1], F_c[i][:1], gamma=gamma,
+                                                 per_patch=True)
+            mse_sharp[i] = float(sharp_table[0, 0].mean())
+            if K == 0.0:
+                focus[i], mse[i] = float(F_c[i][0]), mse_sharp[i]
+                continue
+            ladder = F_c[i]
+            for _ in range(2 if refine else 1):
+                _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, torch.tensor([K]), ladder, gamma=gamma)
+                column = int(torch.argmin(table[0]))
+                focus[i], mse[i] = float(ladder[column]), float(table[0, column])
+                ladder = refined_focus_candidates(focus[i], F_c[i])
         radii = {i: max_radius(evidence[i].disparity, K, focus[i]) for i in images}
         median_radius = float(torch.tensor(sorted(radii.values())).median())
         in_focus = (K == 0.0 or (in_focus_max_radius_px > 0 and median_radius < in_focus_max_radius_px)

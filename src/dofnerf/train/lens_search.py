@@ -103,6 +103,7 @@ def search_lens(module) -> Optional[dict]:
         in_focus_max_radius_px=float(lens_cfg.get("init_in_focus_max_radius_px", 0.0)),
         in_focus_tolerance=float(lens_cfg.get("init_in_focus_tolerance", 0.0)),
         refine=bool(lens_cfg.get("init_refine", False)),
+        search=str(lens_cfg.get("init_search", "full")),
     )
     ids = sorted(estimates)
     index_t = torch.tensor(ids, device=module.lens.raw_K.device)
