@@ -121,6 +121,16 @@ def run_variant(module, scene_data, evidence: dict, variant: dict[str, Any]) -> 
     return {"seconds": seconds, "K_ratio_median": _median(ratios), "summary": summary, "images": rows}
 
 
+def s_gain(result: dict) -> float:
+    """The smallest group gain of a variant's result (the group nearest to being judged in focus)."""
+    return min(r["group_gain"] for r in result["images"])
+
+
+def s_radius(result: dict) -> float:
+    """The smallest median group radius (px) of a variant's result, before the in-focus decision."""
+    return min(r["group_radius_px"] for r in result["images"])
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--scenes", default="tuning")
@@ -161,7 +171,10 @@ def main(argv: Optional[list[str]] = None) -> int:
             print(f"{scene:10s} {name:12s} K est/true {ratio:>5s}  focus err max {focus:>6s}  "
                   f"shallow->in focus {s['shallow_taken_in_focus']}/{s['shallow_images']}  "
                   f"sharp->blurred {s['in_focus_given_blur']}/{s['all_in_focus_images']}  "
-                  f"evidence {render_seconds:.1f} s + estimate {r['seconds']:.1f} s", flush=True)
+                  f"evidence {render_seconds:.1f} s + estimate {r['seconds']:.1f} s; group gain "
+                  f"{s_gain(r):.4f}, group radius {s_radius(r):.2f} px", flush=True)
+        out.mkdir(parents=True, exist_ok=True)  # after every scene, so an interrupted bench keeps its results
+        (out / "lens_estimation.json").write_text(json.dumps(results, indent=1, default=float))
     print("\nsummary per variant (over scenes): median K est/true, worst focus error, wrong in-focus decisions")
     for name in args.variants.split(","):
         per = [results[s]["variants"][name] for s in results]

@@ -114,6 +114,7 @@ def validate_train_config(cfg: DictConfig) -> None:
         require_choice(cfg, "lens.init", ["data", "constant", "truth"])
         require_choice(cfg, "lens.groups", GROUP_MODES)
         require_choice(cfg, "lens.init_search", SEARCHES)
+        require_positive_float(cfg, "lens.init_K_scale")
         require_choice(cfg, "lens.aperture_param", ["log", "softplus", "relu"])
         require_positive_float(cfg, "lens.init_in_focus_tolerance", allow_zero=True)
         require_positive_float(cfg, "lens.init_in_focus_max_radius_px", allow_zero=True)

@@ -109,7 +109,8 @@ def search_lens(module) -> Optional[dict]:
     index_t = torch.tensor(ids, device=module.lens.raw_K.device)
     module.lens.set_values(
         index_t,
-        K=torch.tensor([estimates[i].K for i in ids], device=index_t.device),
+        # lens.init_K_scale: the start of the learned K relative to the estimate (see conf/lens/learn_both.yaml)
+        K=torch.tensor([estimates[i].K * float(lens_cfg.get("init_K_scale", 1.0)) for i in ids], device=index_t.device),
         focus_disparity=torch.tensor([estimates[i].focus_disparity for i in ids], device=index_t.device),
         # Table 6's "fixed" rows: a frozen parameter is fixed at this estimate (lens.fixed_at=estimate)
         frozen_too=str(lens_cfg.get("fixed_at", "estimate")) == "estimate",

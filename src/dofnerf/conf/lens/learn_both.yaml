@@ -3,9 +3,10 @@ learn_aperture: true
 learn_focus: true
 init: data              # data: grid search on the pretrained field at the start of the joint phase | constant | truth (the scene's ground-truth lenses: an oracle, built-in scenes)
 groups: auto            # images that share one K: aperture (f4_obj + f4_bak, f11 apart) | image (one K per image, the paper) | all | auto (aperture when the layout says it, else image)
-init_in_focus_tolerance: 0.02  # data init: K = 0 when the unblurred field's MSE is within this (relative) of the best blur; 0 = off
-init_in_focus_max_radius_px: 0.0  # data init: also K = 0 when the best blur's largest radius over the probed patches is below this (px); 0 = off
+init_in_focus_tolerance: 0.0  # data init: K = 0 when the group's best blur improves its relative MSE by less than this; 0 = off (chosen on the tuning seeds: docs/method.md)
+init_in_focus_max_radius_px: 0.5  # data init: K = 0 when the group's median largest radius at its best blur is below this (px); 0 = off
 init_refine: true       # data init: a second, finer K ladder around the first pass's best
+init_K_scale: 1.0       # data init: the learned K starts at this multiple of the estimate (a field pretrained on captures of different focus averages them, so the estimate is low)
 init_search: full       # data init: full (every image scores every K rung) | fast (6 images per group climb the K ladder and stop past the best; the others get their focus at the group's K)
 init_patches: 12        # data init: patches per image (train.patch_size, on a grid over the image)
 init_K: null            # constant initial K (method.units); null: the released trainer's (raw 0.5, x10 in legacy units: K = 5; in physical units the K that blurs like it near its focus, dof/lens.py)

@@ -23,3 +23,4 @@ lens:
   # a smoke field (12 steps) cannot tell blur from noise: keep the plain best of the lens search, so
   # that smoke runs exercise the scatter (the in-focus path has its own tests)
   init_in_focus_tolerance: 0.0
+  init_in_focus_max_radius_px: 0.0
