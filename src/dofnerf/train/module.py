@@ -338,7 +338,9 @@ class DofNerfModule(L.LightningModule):
         (:mod:`dofnerf.train.lens_search`). Runs once; the flag is saved in checkpoints."""
         assert self.lens is not None
         self.lens_initialised.fill_(True)
+        t0 = time.perf_counter()
         report = search_lens(self)
+        self._record("lens_search_ms", (time.perf_counter() - t0) * 1e3)  # once per run (timing_ms)
         if report is not None:
             self.lens_init_report = report
 
