@@ -1,0 +1,98 @@
+"""The scaling benchmark (python -m benchmarks.scaling): plateau time, exponent fit, table rows, the
+run plan, argument errors, and (slow) one --quick run end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from benchmarks import scaling
+
+REPO = Path(__file__).resolve().parents[2]
+
+
+def test_seconds_to_within_plateau():
+    curve = [{"step": 0, "wall_seconds": 0.0, "psnr": 10.0}, {"step": 1, "wall_seconds": 2.0, "psnr": 19.6},
+             {"step": 2, "wall_seconds": 4.0, "psnr": 19.8}, {"step": 3, "wall_seconds": 6.0, "psnr": 20.0}]
+    assert scaling.seconds_to_within(curve, 20.0) == 4.0  # 19.6 is 0.4 dB short, 19.8 within 0.3
+    assert scaling.seconds_to_within(curve, 20.0, tolerance_db=0.5) == 2.0
+    assert scaling.seconds_to_within(curve, None) is None
+    assert scaling.seconds_to_within(curve, 25.0) is None
+    assert scaling.seconds_to_within([{"wall_seconds": 1.0, "psnr": None}], 20.0) is None
+
+
+def test_fit_exponent_recovers_power_laws():
+    xs = [128 * 96, 256 * 192, 504 * 378]
+    assert scaling.fit_exponent(xs, [3e-4 * x for x in xs]) == pytest.approx(1.0)
+    assert scaling.fit_exponent(xs, [5.0, 5.0, 5.0]) == pytest.approx(0.0, abs=1e-12)
+    assert scaling.fit_exponent(xs, [x ** 1.5 for x in xs]) == pytest.approx(1.5)
+    # missing or non-positive values are left out; fewer than two sizes: no exponent
+    assert scaling.fit_exponent(xs, [2.0, None, 2.0 * (xs[2] / xs[0]) ** 0.5]) == pytest.approx(0.5)
+    assert scaling.fit_exponent(xs, [None, None, 1.0]) is None
+    assert scaling.fit_exponent([10, 10], [1.0, 2.0]) is None
+
+
+def test_row_from_metrics_reads_every_cost():
+    metrics = {"steps": 10, "train_seconds": 5.0, "metrics": {"psnr": 20.0}, "peak_memory_mb": 900.0,
+               "render_seconds_per_image": 0.5, "device": "cpu",
+               "timing_ms": {"pretrain_step_ms": 30.0, "joint_step_ms": 40.0, "lens_search_ms": 1500.0},
+               "curve": [{"wall_seconds": 1.0, "psnr": 15.0}, {"wall_seconds": 3.0, "psnr": 19.9}]}
+    row = scaling.row_from_metrics(metrics, backbone="grid", method="dof", width=128, height=96, views=24)
+    assert row["pixels"] == 128 * 96 and row["lens_search_seconds"] == 1.5 and row["seconds_to_plateau"] == 3.0
+    assert all(row[c] is not None for c in scaling.COSTS)
+    lines = scaling.table_markdown([row])
+    assert lines[2].startswith("| grid | dof | 128x96 | 24 |") and "| 1.50 |" in lines[2]
+    assert scaling.row_from_metrics({}, backbone="grid", method="nerf", width=1, height=1, views=1)["psnr"] is None
+
+
+def test_plan_lists_shared_cells_once_and_parses_arguments():
+    class A:
+        sizes = [(128, 96), (256, 192)]
+        size_views = 24
+        views = [12, 24, 48]
+        views_size = (128, 96)
+
+    assert scaling.plan(A) == [(128, 96, 24, "both"), (256, 192, 24, "size"), (128, 96, 12, "views"),
+                               (128, 96, 48, "views")]
+    assert scaling.parse_size("504x378") == (504, 378)
+    assert scaling.parse_pairs("grid/dof,nerf/nerf") == [("grid", "dof"), ("nerf", "nerf")]
+    for bad, fn in (("504", scaling.parse_size), ("0x3", scaling.parse_size), ("grid", scaling.parse_pairs)):
+        with pytest.raises(SystemExit, match="error:"):
+            fn(bad)
+    with pytest.raises(SystemExit, match="--steps"):
+        scaling.main(["--steps", "ten", "--out", "/nonexistent/never-written"])
+
+
+def test_exponents_per_pair():
+    rows = [dict(backbone="grid", method="dof", pixels=p, views=8, **{c: float(p) for c in scaling.COSTS})
+            for p in (100, 400)]
+    fits = scaling.exponents(rows, "pixels")
+    assert set(fits) == {"grid/dof"} and all(v == pytest.approx(1.0) for v in fits["grid/dof"].values())
+
+
+@pytest.mark.slow
+def test_quick_run_writes_table_json_and_plot(tmp_path):
+    out = tmp_path / "scaling"
+    proc = subprocess.run([sys.executable, "-m", "benchmarks.scaling", "--quick", "--pairs", "grid/dof",
+                           "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    result = json.loads((out / "scaling.json").read_text())
+    rows = result["rows"]
+    assert [(r["width"], r["views"], r["series"]) for r in rows] == [(32, 8, "both"), (48, 8, "size"), (32, 6, "views")]
+    for r in rows:
+        assert r["psnr"] is not None and math.isfinite(r["psnr"])
+        assert r["joint_ms_per_step"] > 0 and r["lens_search_seconds"] > 0 and r["peak_memory_mb"] > 0
+        assert r["render_seconds_per_image"] > 0
+    assert result["exponents"]["pixels"]["grid/dof"]["render_seconds_per_image"] is not None
+    assert "| grid | dof | 48x36 | 8 |" in (out / "scaling.md").read_text()
+    try:
+        import matplotlib  # noqa: F401
+    except ImportError:
+        assert result["plot"] is None and "matplotlib" in result["plot_note"]
+    else:
+        assert result["plot"] == "scaling.png" and (out / "scaling.png").read_bytes()[:4] == b"\x89PNG"
