@@ -32,7 +32,7 @@ import time
 from pathlib import Path
 from typing import Optional
 
-from benchmarks.bench_scenes import bench_scene, scene_overrides
+from benchmarks.bench_scenes import bench_scene, scene_key, scene_overrides
 from dofnerf.io import atomic_write, atomic_write_json, atomic_write_text
 
 #: "Plateau": the run's PSNR curve within this many dB of its final PSNR (the issue's 0.3 dB).
@@ -216,6 +216,12 @@ def run_cell(out: Path, folder: Path, backbone: str, method: str, profile: str, 
     return json.loads(found[-1].read_text())
 
 
+def finished_metrics(root: Path, scene: str, backbone: str, method: str) -> Optional[dict]:
+    """The newest finished run of (backbone, method) on benchmark scene ``scene`` under ``root``, or None."""
+    found = sorted(root.glob(f"*-{scene}/{method}-{backbone}-*/metrics.json"), key=lambda p: p.stat().st_mtime)
+    return json.loads(found[-1].read_text()) if found else None
+
+
 def plan(args) -> list[tuple[int, int, int, str]]:
     """The (width, height, views, series) cells: the size series, then the view series (a cell in both
     is listed once, as ``both``)."""
@@ -250,6 +256,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--threads", type=int, default=1, help="torch threads per run (default 1)")
     parser.add_argument("--quick", action="store_true",
                         help="tiny sizes and profile=smoke (for tests): 32x24 and 48x36, 6 and 8 views")
+    parser.add_argument("--collect-only", action="store_true",
+                        help="train nothing: tabulate the finished runs under --out (missing cells are listed)")
     parser.add_argument("overrides", nargs="*", help="extra dofnerf-train overrides")
     args = parser.parse_args(argv)
     if args.quick:
@@ -278,7 +286,23 @@ def main(argv: Optional[list[str]] = None) -> int:
     started = time.perf_counter()
     rows, generation = [], {}
     cells = plan(args)
+    missing = []
     for i, (w, h, v, series) in enumerate(cells):
+        if args.collect_only:
+            folder = out / "scenes" / scene_key("cards", w, h, v, args.aa_samples, args.lens_samples)
+            for backbone, method in dict.fromkeys(size_pairs + view_pairs):
+                in_size = series in ("size", "both") and (backbone, method) in size_pairs
+                in_views = series in ("views", "both") and (backbone, method) in view_pairs
+                if not (in_size or in_views):
+                    continue
+                found = finished_metrics(out / "runs", folder.name, backbone, method)
+                if found is None:
+                    missing.append(f"{backbone}/{method} {w}x{h} {v} views")
+                    continue
+                row = row_from_metrics(found, backbone=backbone, method=method, width=w, height=h, views=v)
+                row["series"] = "both" if in_size and in_views else ("size" if in_size else "views")
+                rows.append(row)
+            continue
         folder, seconds = bench_scene(out / "scenes", "cards", w, h, v, aa_samples=args.aa_samples,
                                       lens_samples=args.lens_samples)
         generation[folder.name] = seconds
@@ -303,7 +327,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         steps={b: list(s) for b, s in steps_of.items()} or "profile", threads=args.threads,
         scene_samples=dict(aa_samples=args.aa_samples, lens_samples=args.lens_samples),
         scene_generation_seconds=generation, plateau_db=PLATEAU_DB, rows=rows, exponents=fits,
-        plot=None if plot_note else "scaling.png", plot_note=plot_note,
+        plot=None if plot_note else "scaling.png", plot_note=plot_note, not_run=missing,
         wall_seconds=time.perf_counter() - started,
     )
     atomic_write_json(out / "scaling.json", result)
@@ -313,7 +337,8 @@ def main(argv: Optional[list[str]] = None) -> int:
           f"{args.aa_samples} / {args.lens_samples} rays per sharp / blurred pixel; wall {result['wall_seconds']:.0f} s.",
           "", *table_markdown(rows), "", *exponent_markdown(fits["pixels"], "pixels"), "",
           *exponent_markdown(fits["views"], "views"), "",
-          "Plot: scaling.png" if plot_note is None else f"Plot: not written ({plot_note})."]
+          "Plot: scaling.png" if plot_note is None else f"Plot: not written ({plot_note}).",
+          *([f"Not run (no finished run): {', '.join(missing)}."] if missing else [])]
     atomic_write_text(out / "scaling.md", "\n".join(md) + "\n")
     print("\n".join(md[4:]))
     print(f"wrote {out / 'scaling.json'}, {out / 'scaling.md'}" + ("" if plot_note else f", {out / 'scaling.png'}"))

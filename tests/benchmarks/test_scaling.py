@@ -96,3 +96,20 @@ def test_quick_run_writes_table_json_and_plot(tmp_path):
         assert result["plot"] is None and "matplotlib" in result["plot_note"]
     else:
         assert result["plot"] == "scaling.png" and (out / "scaling.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_collect_only_tabulates_finished_runs_and_lists_the_rest(tmp_path):
+    out = tmp_path / "bench"
+    scene = "cards-32x24-n8-aa1-ls2"
+    run = out / "runs" / f"path-{scene}" / "dof-grid-learn_both-smoke-s0-h0"
+    run.mkdir(parents=True)
+    (run / "metrics.json").write_text(json.dumps({
+        "steps": 12, "metrics": {"psnr": 12.0}, "peak_memory_mb": 900.0, "render_seconds_per_image": 0.1,
+        "timing_ms": {"pretrain_step_ms": 30.0, "joint_step_ms": 40.0, "lens_search_ms": 500.0},
+        "curve": [{"wall_seconds": 1.0, "psnr": 12.0}], "device": "cpu"}))
+    assert scaling.main(["--quick", "--pairs", "grid/dof", "--collect-only", "--out", str(out)]) == 0
+    result = json.loads((out / "scaling.json").read_text())
+    assert [(r["width"], r["views"]) for r in result["rows"]] == [(32, 8)]
+    assert result["not_run"] == ["grid/dof 48x36 8 views", "grid/dof 32x24 6 views"]
+    assert "Not run (no finished run)" in (out / "scaling.md").read_text()
+    assert not (out / "scenes").exists()  # nothing generated, nothing trained
