@@ -216,6 +216,18 @@ def run_cell(out: Path, folder: Path, backbone: str, method: str, profile: str, 
     return json.loads(found[-1].read_text())
 
 
+def cell_pairs(series: str, size_pairs: list, view_pairs: list) -> list[tuple[str, str, str]]:
+    """(backbone, method, series label) of the runs a cell of ``series`` needs: a pair belongs to the
+    size series, the view series or both, depending on the cell and the pair lists."""
+    out = []
+    for backbone, method in dict.fromkeys(size_pairs + view_pairs):
+        in_size = series in ("size", "both") and (backbone, method) in size_pairs
+        in_views = series in ("views", "both") and (backbone, method) in view_pairs
+        if in_size or in_views:
+            out.append((backbone, method, "both" if in_size and in_views else ("size" if in_size else "views")))
+    return out
+
+
 def finished_metrics(root: Path, scene: str, backbone: str, method: str) -> Optional[dict]:
     """The newest finished run of (backbone, method) on benchmark scene ``scene`` under ``root``, or None."""
     found = sorted(root.glob(f"*-{scene}/{method}-{backbone}-*/metrics.json"), key=lambda p: p.stat().st_mtime)
@@ -290,33 +302,23 @@ def main(argv: Optional[list[str]] = None) -> int:
     for i, (w, h, v, series) in enumerate(cells):
         if args.collect_only:
             folder = out / "scenes" / scene_key("cards", w, h, v, args.aa_samples, args.lens_samples)
-            for backbone, method in dict.fromkeys(size_pairs + view_pairs):
-                in_size = series in ("size", "both") and (backbone, method) in size_pairs
-                in_views = series in ("views", "both") and (backbone, method) in view_pairs
-                if not (in_size or in_views):
-                    continue
+            for backbone, method, label in cell_pairs(series, size_pairs, view_pairs):
                 found = finished_metrics(out / "runs", folder.name, backbone, method)
                 if found is None:
                     missing.append(f"{backbone}/{method} {w}x{h} {v} views")
                     continue
-                row = row_from_metrics(found, backbone=backbone, method=method, width=w, height=h, views=v)
-                row["series"] = "both" if in_size and in_views else ("size" if in_size else "views")
-                rows.append(row)
+                rows.append({**row_from_metrics(found, backbone=backbone, method=method, width=w, height=h, views=v),
+                             "series": label})
             continue
         folder, seconds = bench_scene(out / "scenes", "cards", w, h, v, aa_samples=args.aa_samples,
                                       lens_samples=args.lens_samples)
         generation[folder.name] = seconds
         print(f"[{i + 1}/{len(cells)}] {folder.name} ({series} series; generated in {seconds:.0f} s)", flush=True)
-        for backbone, method in dict.fromkeys(size_pairs + view_pairs):
-            in_size = series in ("size", "both") and (backbone, method) in size_pairs
-            in_views = series in ("views", "both") and (backbone, method) in view_pairs
-            if not (in_size or in_views):
-                continue
+        for backbone, method, label in cell_pairs(series, size_pairs, view_pairs):
             metrics = run_cell(out, folder, backbone, method, args.profile, steps_of.get(backbone), args.threads,
                                args.overrides, args.curve_points)
-            row = row_from_metrics(metrics, backbone=backbone, method=method, width=w, height=h, views=v)
-            row["series"] = "both" if in_size and in_views else ("size" if in_size else "views")
-            rows.append(row)
+            rows.append({**row_from_metrics(metrics, backbone=backbone, method=method, width=w, height=h, views=v),
+                         "series": label})
     size_rows = [r for r in rows if r["series"] in ("size", "both")]
     view_rows = [r for r in rows if r["series"] in ("views", "both")]
     fits = {"pixels": exponents(size_rows, "pixels"), "views": exponents(view_rows, "views")}

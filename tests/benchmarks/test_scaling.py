@@ -59,6 +59,10 @@ def test_plan_lists_shared_cells_once_and_parses_arguments():
 
     assert scaling.plan(A) == [(128, 96, 24, "both"), (256, 192, 24, "size"), (128, 96, 12, "views"),
                                (128, 96, 48, "views")]
+    size_pairs, view_pairs = [("grid", "nerf"), ("grid", "dof")], [("grid", "dof")]
+    assert scaling.cell_pairs("both", size_pairs, view_pairs) == [("grid", "nerf", "size"), ("grid", "dof", "both")]
+    assert scaling.cell_pairs("views", size_pairs, view_pairs) == [("grid", "dof", "views")]
+    assert scaling.cell_pairs("size", size_pairs, view_pairs) == [("grid", "nerf", "size"), ("grid", "dof", "size")]
     assert scaling.parse_size("504x378") == (504, 378)
     assert scaling.parse_pairs("grid/dof,nerf/nerf") == [("grid", "dof"), ("nerf", "nerf")]
     for bad, fn in (("504", scaling.parse_size), ("0x3", scaling.parse_size), ("grid", scaling.parse_pairs)):
