@@ -1,148 +1,98 @@
-"""Standalone fit check of the grid backbone on a synthetic forward-facing scene (no data files).
+"""Fit check of the grid backbone on a built-in scene (not a test; outside the installed package).
 
-    python -m benchmarks.fitcheck --steps 1500 --threads 2
-    python -m benchmarks.fitcheck --bench --threads 2
     python -m benchmarks.fitcheck --scene cards --steps 400 --lr-decay 0.1 --set sampler=field
+    python -m benchmarks.fitcheck --bench --threads 2
 
-The scene: a few axis-aligned textured rectangles at different depths in front of a textured
-background wall, seen by a small grid of forward-facing pinhole cameras (NDC rays from
-``dofnerf.data.rays``). Ground-truth colours come from exact ray-plane intersections. The fit trains on
-random rays of the training views with Adam (one group per ``param_groups()`` entry, lr from
-``default_lrs()``) and prints held-out-view PSNR against training wall time (evaluation excluded).
+Trains a :class:`~dofnerf.backbones.grid.model.GridBackbone` alone (no DoF plug-in) on random rays of a
+scene's training views, loaded by the framework (:func:`dofnerf.data.from_config.load_scene_from_config`,
+the size, views and holdout of the ``data: builtin`` config group, NDC rays): the built-in scene
+``--scene`` (default: the framework's default scene, cards), its training images as generated (blurred
+for the shallow-DoF mix), PSNR the mean over its all-in-focus test views against training wall time
+(evaluation excluded). The optimiser is the framework's (:func:`dofnerf.train.optim.build_optimizer`:
+one Adam group per ``param_groups()`` entry at the backbone's ``default_lrs()`` times ``--lr-scale``,
+its Adam settings), the rate decays with :func:`dofnerf.dof.schedule.lr_at`, and PSNR is
+:func:`dofnerf.runs.scores.psnr`. The quick loop behind the grid ablations in docs/backbones.md.
+
 ``--bench`` prints forward+backward milliseconds for 1024 rays and a 48x48 patch (2304 rays).
 ``--variant NAME:KEY=VALUE,...`` (repeatable) trains several variants *round-robin*, one step of each in
 turn, each with its own optimiser and random streams (the same batches as a plain fit of it), so that
 their times are measured under the same machine load; on a shared or throttled machine that is the only
 way to compare milliseconds, since the same run can take 30% longer a few minutes later.
 ``--ema-decay D`` evaluates parameter averages (``train.ema_decay``, ``dofnerf.train.ema``).
-``--scene NAME`` fits a built-in scene instead (its training images, blurred as generated; PSNR is the
-mean over its all-in-focus test views): the quick loop behind the grid ablations in docs/backbones.md.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import time
 from contextlib import nullcontext
 from dataclasses import dataclass
+from typing import Sequence
 
 import torch
 from torch import Tensor
 
 from dofnerf.api import Rays, SceneInfo
 from dofnerf.backbones.grid.model import GridBackbone
-from dofnerf.data.rays import grid_pixels, make_rays
+from dofnerf.config import compose
+from dofnerf.config.schema import TrainConfig
+from dofnerf.data.from_config import load_scene_from_config
+from dofnerf.data.rays import image_rays
+from dofnerf.data.scene import SceneData, scene_info_for
+from dofnerf.dof.schedule import lr_at
+from dofnerf.runs.scores import psnr, psnr_from_mse
 from dofnerf.train.ema import ParameterEMA
+from dofnerf.train.optim import build_optimizer
 
-#: (z_world, x0, x1, y0, y1, texture frequency, colour phase) of each rectangle, nearest first; the
-#: last one is the background wall and covers every camera's view.
-PLANES: tuple[tuple[float, ...], ...] = (
-    (-1.6, -0.55, 0.05, -0.35, 0.25, 9.0, 0.0),
-    (-2.6, -0.2, 0.9, -0.6, 0.1, 6.0, 2.0),
-    (-4.0, -0.9, 0.4, 0.0, 0.9, 4.0, 4.0),
-    (-8.0, -1e3, 1e3, -1e3, 1e3, 1.5, 1.0),
-)
-
-
-def texture(x: Tensor, y: Tensor, freq: float, phase: float) -> Tensor:
-    """Colour (P, 3) in [0, 1] of a plane at in-plane coordinates x, y (P,) (world units)."""
-    checker = ((torch.floor(x * freq / math.pi) + torch.floor(y * freq / math.pi)) % 2) * 0.3
-    chans = [0.35 + 0.3 * torch.sin(freq * (x + 0.5 * y) + phase + 2.1 * c) for c in range(3)]
-    return (torch.stack(chans, dim=-1) + checker[:, None]).clamp(0.0, 1.0)
-
-
-def trace_colour(origins: Tensor, directions: Tensor) -> Tensor:
-    """Exact colour of world rays (P, 3), (P, 3) -> (P, 3): the first rectangle hit."""
-    best_s = torch.full(origins.shape[:1], float("inf"), dtype=origins.dtype)
-    colour = torch.zeros_like(origins)
-    for z, x0, x1, y0, y1, freq, phase in PLANES:
-        s = (z - origins[:, 2]) / directions[:, 2]
-        hit = origins + s[:, None] * directions
-        inside = (hit[:, 0] >= x0) & (hit[:, 0] <= x1) & (hit[:, 1] >= y0) & (hit[:, 1] <= y1) & (s > 0)
-        better = inside & (s < best_s)
-        best_s = torch.where(better, s, best_s)
-        colour = torch.where(better[:, None], texture(hit[:, 0], hit[:, 1], freq, phase), colour)
-    return colour
+#: The scene the fit check trains on by default: the framework's default scene (conf/data/builtin.yaml).
+DEFAULT_SCENE = "cards"
 
 
 @dataclass
-class SyntheticScene:
-    rays: Rays  # all rays of all views, view-major, row-major
+class FitScene:
+    """A scene in the fit-check layout: every view's rays and colours, view-major and row-major."""
+
+    rays: Rays
     rgb: Tensor  # (V * H * W, 3)
     height: int
     width: int
     num_views: int
-    test_view: int
-    #: every held-out view (PSNR is their mean); the synthetic scene has one, ``test_view``
-    test_views: tuple[int, ...] = ()
+    test_views: tuple[int, ...]
+    info: SceneInfo
+
+    @classmethod
+    def from_scene(cls, scene: SceneData) -> "FitScene":
+        """The fit-check view of a loaded scene: all views, the scene's test views held out."""
+        views = range(scene.num_images)
+        rays = Rays.cat([image_rays(scene, v) for v in views])
+        return cls(rays, scene.images.reshape(-1, 3), scene.height, scene.width, len(views),
+                   tuple(int(i) for i in scene.test_ids), scene_info_for(scene))
 
     def held_out(self) -> tuple[int, ...]:
-        return self.test_views or (self.test_view,)
+        return self.test_views
 
     def view_slice(self, v: int) -> slice:
         hw = self.height * self.width
         return slice(v * hw, (v + 1) * hw)
 
 
-def make_scene(height: int = 96, width: int = 128, grid: int = 3, baseline: float = 0.12) -> SyntheticScene:
-    """A grid x grid array of cameras (spacing ``baseline``) looking down -z; the centre one is test."""
-    focal = 1.1 * width
-    pixels = grid_pixels(height, width)
-    parts, colours = [], []
-    offsets = torch.linspace(-baseline, baseline, grid)
-    view = 0
-    for oy in offsets.tolist():
-        for ox in offsets.tolist():
-            c2w = torch.eye(4)[:3].clone()
-            c2w[:, 3] = torch.tensor([ox, oy, 0.0])
-            ids = torch.full((pixels.shape[0],), view, dtype=torch.int64)
-            world = make_rays(c2w, pixels, ids, height=height, width=width, focal_px=focal, ndc=False,
-                              ndc_near=1.0, near=0.0, far=1.0)
-            colours.append(trace_colour(world.origins, world.directions))
-            parts.append(make_rays(c2w, pixels, ids, height=height, width=width, focal_px=focal, ndc=True,
-                                   ndc_near=1.0, near=0.0, far=1.0))
-            view += 1
-    return SyntheticScene(Rays.cat(parts), torch.cat(colours), height, width, view, test_view=view // 2)
-
-
-def builtin_scene(name: str, train_mix: str = "alternate") -> SyntheticScene:
-    """A built-in benchmark scene (``dofnerf-scene list=true``) in the fit-check layout: the size, views
-    and holdout of the ``data: builtin`` config group, NDC rays."""
-    from omegaconf import OmegaConf
-
-    from dofnerf.config import compose
-    from dofnerf.data.from_config import load_scene_from_config
-    from dofnerf.data.rays import image_rays
-
-    cfg = compose([f"data.scene={name}", f"data.train_mix={train_mix}", "data.ndc=true"])
-    scene = load_scene_from_config(OmegaConf.to_container(cfg.data, resolve=True))
-    views = range(scene.images.shape[0])
-    rays = Rays.cat([image_rays(scene, v) for v in views])
-    test = tuple(int(i) for i in scene.test_ids)
-    return SyntheticScene(rays, scene.images.reshape(-1, 3), scene.height, scene.width, len(views),
-                          test_view=test[0], test_views=test)
-
-
-def ndc_scene_info(num_images: int) -> SceneInfo:
-    return SceneInfo(ndc=True, near=0.0, far=1.0, ndc_near=1.0,
-                     scene_bbox=((-1.0, -1.0, -1.0), (1.0, 1.0, 1.0)), num_images=num_images)
-
-
-def psnr(a: Tensor, b: Tensor) -> float:
-    mse = float((a.detach() - b.detach()).square().mean())
-    return -10.0 * math.log10(max(mse, 1e-12))
+def builtin_scene(name: str = DEFAULT_SCENE, train_mix: str = "alternate", overrides: Sequence[str] = ()) -> FitScene:
+    """A built-in benchmark scene (``dofnerf-scene list=true``) as the ``data: builtin`` config group
+    loads it (its size, views and holdout; ``overrides``: more dofnerf-train overrides, e.g. a profile
+    that sets another size), NDC rays."""
+    cfg = compose([f"data.scene={name}", f"data.train_mix={train_mix}", "data.ndc=true", *overrides])
+    return FitScene.from_scene(load_scene_from_config(cfg.data))
 
 
 def make_optimizer(model: GridBackbone, lr_scale: float = 1.0) -> torch.optim.Optimizer:
-    lrs = model.default_lrs()
-    groups = [{"params": p, "lr": lrs[name] * lr_scale, "name": name}
-              for name, p in model.param_groups().items()]
-    return torch.optim.Adam(groups, fused=True, **model.adam_defaults())  # the settings dofnerf-train uses
+    """The framework's optimiser for the backbone alone, every group at ``lr_scale`` times its default rate."""
+    rates = {name: lr * lr_scale for name, lr in model.default_lrs().items()}
+    train = TrainConfig(steps=1, pretrain_steps=0, group_lr=rates)
+    return build_optimizer(model, None, train, lens_lr=0.0)
 
 
-def held_out_psnr(model: GridBackbone, scene: SyntheticScene) -> tuple[float, dict]:
+def held_out_psnr(model: GridBackbone, scene: FitScene) -> tuple[float, dict]:
     """Mean PSNR over the held-out views and the stats of the last one."""
     values = []
     for v in scene.held_out():
@@ -170,13 +120,13 @@ class _FitRun:
         self.train_s = self.cpu_s = 0.0
         self.train_mse: list[float] = []
 
-    def step(self, step: int, steps: int, scene: SyntheticScene, train_idx: Tensor, batch: int,
+    def step(self, step: int, steps: int, scene: FitScene, train_idx: Tensor, batch: int,
              lr_decay: float) -> None:
         torch.set_rng_state(self.rng_state)
         model, opt = self.model, self.opt
         t0, c0 = time.perf_counter(), time.process_time()
         for group, base in zip(opt.param_groups, self.base_lrs):
-            group["lr"] = base * lr_decay ** (step / max(steps, 1))
+            group["lr"] = lr_at(step, base_lr=base, decay_steps=max(steps, 1), decay_factor=lr_decay)
         if model.on_train_step(step) and self.ema is not None:
             self.ema.reset(self.params)
         sel = train_idx[torch.randint(len(train_idx), (batch,), generator=self.gen)]
@@ -194,11 +144,11 @@ class _FitRun:
         self.cpu_s += time.process_time() - c0
         self.rng_state = torch.get_rng_state()
 
-    def evaluate(self, step: int, scene: SyntheticScene) -> dict:
+    def evaluate(self, step: int, scene: FitScene) -> dict:
         with self.ema.applied(self.params) if self.ema is not None else nullcontext():
             held_psnr, stats = held_out_psnr(self.model, scene)
         mse = sum(self.train_mse) / max(len(self.train_mse), 1)
-        train_psnr = -10.0 * math.log10(max(mse, 1e-12)) if self.train_mse else float("nan")
+        train_psnr = psnr_from_mse(mse) if self.train_mse else float("nan")
         self.train_mse.clear()
         rec = {"step": step, "train_s": round(self.train_s, 2), "cpu_s": round(self.cpu_s, 2),
                "psnr": round(held_psnr, 2), "train_psnr": round(train_psnr, 2),
@@ -210,7 +160,7 @@ class _FitRun:
         return rec
 
 
-def fit_variants(models: dict[str, GridBackbone], scene: SyntheticScene, steps: int, batch: int,
+def fit_variants(models: dict[str, GridBackbone], scene: FitScene, steps: int, batch: int,
                  eval_every: int, seed: int = 0, log=print, lr_scale: float = 1.0, lr_decay: float = 1.0,
                  ema_decay: float | None = None) -> dict[str, list[dict]]:
     """Train every model on random rays of the training views, one step of each in turn; returns each
@@ -236,7 +186,7 @@ def fit_variants(models: dict[str, GridBackbone], scene: SyntheticScene, steps: 
     return {name: run.history for name, run in runs.items()}
 
 
-def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval_every: int,
+def fit(model: GridBackbone, scene: FitScene, steps: int, batch: int, eval_every: int,
         seed: int = 0, log=print, lr_scale: float = 1.0, lr_decay: float = 1.0,
         ema_decay: float | None = None) -> list[dict]:
     """Train one model (:func:`fit_variants` with one variant)."""
@@ -244,7 +194,7 @@ def fit(model: GridBackbone, scene: SyntheticScene, steps: int, batch: int, eval
                         lr_scale=lr_scale, lr_decay=lr_decay, ema_decay=ema_decay)["model"]
 
 
-def bench(model: GridBackbone, scene: SyntheticScene, repeats: int = 10) -> dict:
+def bench(model: GridBackbone, scene: FitScene, repeats: int = 10) -> dict:
     """Median forward+backward ms for 1024 random rays and a 48x48 patch (2304 rays)."""
     res = {}
     for field in model.fields:  # time the final (most expensive) resolution
@@ -269,7 +219,7 @@ def bench(model: GridBackbone, scene: SyntheticScene, repeats: int = 10) -> dict
     return res
 
 
-def _patch_index(scene: SyntheticScene, p: int) -> Tensor:
+def _patch_index(scene: FitScene, p: int) -> Tensor:
     y0 = int(torch.randint(scene.height - p + 1, ()))
     x0 = int(torch.randint(scene.width - p + 1, ()))
     ys, xs = torch.meshgrid(torch.arange(y0, y0 + p), torch.arange(x0, x0 + p), indexing="ij")
@@ -285,8 +235,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--lr-scale", type=float, default=1.0, help="multiplies every default_lrs() entry")
     ap.add_argument("--lr-decay", type=float, default=1.0, help="final fraction of every rate (exponential)")
-    ap.add_argument("--scene", default=None, help="fit this built-in scene instead of the synthetic one")
-    ap.add_argument("--train-mix", default="alternate", help="with --scene: alternate | f4_obj | f4_bak | f11")
+    ap.add_argument("--scene", default=DEFAULT_SCENE, help="the built-in scene (dofnerf-scene list=true)")
+    ap.add_argument("--train-mix", default="alternate", help="alternate | f4_obj | f4_bak | f11")
     ap.add_argument("--bench", action="store_true", help="time forward+backward instead of fitting")
     ap.add_argument("--set", nargs="*", default=[], metavar="KEY=VALUE",
                     help="constructor overrides, values as JSON (e.g. num_samples=24)")
@@ -296,12 +246,12 @@ def main(argv: list[str] | None = None) -> None:
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     kwargs = {k: _value(v) for k, v in (s.split("=", 1) for s in args.set)}
-    scene = builtin_scene(args.scene, args.train_mix) if args.scene else make_scene()
+    scene = builtin_scene(args.scene, args.train_mix)
     variants = dict(parse_variant(v) for v in args.variant) if args.variant else {"model": {}}
     models = {}
     for name, extra in variants.items():
         torch.manual_seed(args.seed)  # every variant starts from the initialisation its seed gives
-        models[name] = GridBackbone(scene_info=ndc_scene_info(scene.num_views), **{**kwargs, **extra})
+        models[name] = GridBackbone(scene_info=scene.info, **{**kwargs, **extra})
     if args.bench:
         for name, model in models.items():
             print(json.dumps({"variant": name, **bench(model, scene)}))

@@ -8,10 +8,12 @@ A plugin distribution declares, in its ``pyproject.toml``::
 where ``my_package/conf/`` is a config package holding ``backbone/mybackbone.yaml`` (and optionally
 ``backbone_profile/mybackbone_<profile>.yaml`` specialisations). The CLIs add ``pkg://my_package.conf``
 to Hydra's search path through a SearchPathPlugin registered at start-up, so ``backbone=mybackbone``
-works once the plugin is installed. Only the (empty) config package is imported by Hydra to find its
-files; the plugin's code is imported only through ``_target_`` when the backbone is selected, so a
-broken plugin fails only when it is used. (The ``hydra_plugins`` namespace is not used: it breaks under
-editable installs.)
+works once the plugin is installed. Only the config package is imported, when Hydra builds its search
+path: its ``__init__`` may register the backbone's typed schema in Hydra's ConfigStore
+(``dofnerf.config.store.register_backbone_schema``; it must not import the model). The plugin's code is
+imported only through ``_target_`` when the backbone is selected, so a broken plugin fails only when it
+is used; a config package that does not import is left out of the search path the same way. (The
+``hydra_plugins`` namespace is not used: it breaks under editable installs.)
 """
 
 from __future__ import annotations
@@ -55,13 +57,28 @@ def discover_plugins() -> list[PluginInfo]:
 
 
 def config_search_path() -> list[str]:
-    """``pkg://`` search-path entries of every discovered plugin whose config package exists."""
+    """``pkg://`` search-path entries of every discovered plugin whose config package exists (nothing
+    is imported)."""
     entries = []
     for info in discover_plugins():
         if importlib.util.find_spec(info.config_package.split(".")[0]) is None:
             continue
         entries.append(f"pkg://{info.config_package}")
     return entries
+
+
+def import_config_packages(entries: list[str]) -> list[str]:
+    """Import the config packages of ``entries`` (``pkg://<package>``), so that each registers its
+    schemas before Hydra snapshots its ConfigStore; returns the entries that imported (a package that
+    raises is left out: its backbone then fails, when selected, as an unknown option)."""
+    imported = []
+    for entry in entries:
+        try:
+            importlib.import_module(entry[len("pkg://"):])
+        except Exception:  # noqa: BLE001 - a broken plugin must not break the others
+            continue
+        imported.append(entry)
+    return imported
 
 
 _REGISTERED = False
@@ -72,9 +89,10 @@ def register_search_path_plugin() -> None:
     global _REGISTERED
     if _REGISTERED:
         return
+
     class DofnerfPluginSearchPath(SearchPathPlugin):
         def manipulate_search_path(self, search_path: ConfigSearchPath) -> None:
-            for entry in config_search_path():
+            for entry in import_config_packages(config_search_path()):
                 search_path.append(provider="dofnerf-plugins", path=entry)
 
     Plugins.instance().register(DofnerfPluginSearchPath)

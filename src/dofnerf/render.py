@@ -132,7 +132,7 @@ def render_run(cfg: DictConfig) -> Path:
         raise ConfigError(f"video_format={cfg.video_format!r}: expected mp4 or gif")
     run_cfg, scene, module = load_run(str(cfg.run_dir), cfg.checkpoint, device=device)
     out_dir = Path(cfg.out) if cfg.out else Path(cfg.run_dir) / "render"
-    units = run_cfg.method.get("units", "physical") if run_cfg.method.dof else "physical"
+    units = module.cfg.method.units if module.use_dof else "physical"
     head = ScatterHead(
         gamma=float(cfg.gamma), units=units, in_focus_radius_px=0.0, ndc_near=scene.ndc_near,
         blades=None if cfg.blades is None else int(cfg.blades), rotation=math.radians(float(cfg.rotation_deg)),

@@ -5,15 +5,16 @@ from __future__ import annotations
 import inspect
 import math
 import time
-from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 from torch import Tensor
-import yaml
 
 from dofnerf.api import Rays, RenderOutput, SceneInfo
-import dofnerf.backbones.grid as grid_package
+from dofnerf.config import compose
+from dofnerf.config.schema import TrainConfig
+from dofnerf.data.rays import image_rays
 from dofnerf.backbones.grid.field import (
     TriPlaneField,
     is_dyadic_resolution,
@@ -33,8 +34,14 @@ from dofnerf.backbones.grid.proposal import (
     outer_measure_reference,
 )
 from dofnerf.errors import ConfigError
+from dofnerf.runs.scores import psnr
+from dofnerf.runs.run import train_run
+from dofnerf.testing import check_backbone
+from dofnerf.testing.scene import load_plane_scene
+from dofnerf.train.optim import build_optimizer
 
 from tests.backbones import TINY, scene_info
+from tests.integration.conftest import smoke_overrides
 
 BBOX = torch.tensor([[-1.0, -1.0, -1.0], [1.0, 1.0, 1.0]])
 
@@ -524,12 +531,12 @@ def test_config_errors_name_the_key(key, value):
 
 
 def test_conf_matches_constructor():
-    conf = Path(grid_package.__file__).parent / "conf" / "backbone" / "grid.yaml"
-    cfg = yaml.safe_load(conf.read_text())
+    """backbone=grid (conf/backbone/grid.yaml over its schema, GridConfig) is the constructor's defaults."""
+    cfg = OmegaConf.to_container(compose(["backbone=grid", "profile=paper"]).backbone, resolve=True)
     assert cfg.pop("_target_") == "dofnerf.backbones.grid.model.GridBackbone"
     model = GridBackbone(scene_info=scene_info(), **cfg)
     assert isinstance(model, GridBackbone)
-    # the yaml is the constructor's defaults, so the fit check (constructor defaults) measures what
+    # the config is the constructor's defaults, so the fit check (constructor defaults) measures what
     # backbone=grid trains
     defaults = {name: p.default for name, p in inspect.signature(GridBackbone).parameters.items()
                 if name != "scene_info"}
@@ -541,25 +548,27 @@ def test_conf_matches_constructor():
         assert value == plain(defaults[key]), key
 
 
-def test_tiny_grid_overfits_a_few_rays_in_400_steps():
-    from benchmarks import fitcheck
-
-    """Speed is measured by the benchmarks (docs/benchmarks.md), not asserted here."""
+def test_tiny_grid_overfits_a_few_rays_in_400_steps(tmp_path):
+    """One 12 x 16 view of the test scene; speed is measured by the benchmarks (docs/benchmarks.md),
+    not asserted here."""
+    scene = load_plane_scene(tmp_path / "scene", num_views=2, height=12, width=16, focal_px=14.0, holdout=2)
+    index = int(scene.train_ids[0])
+    rays, target = image_rays(scene, index), scene.images[index].reshape(-1, 3)
     torch.manual_seed(0)
-    scene = fitcheck.make_scene(height=12, width=16, grid=1)
-    model = GridBackbone(scene_info=scene_info(1), **{**TINY, "upsample_steps": [], "resolutions": [17, 33],
-                                                       "density_features": 8, "appearance_features": 8,
-                                                       "hidden": 32})
-    opt = fitcheck.make_optimizer(model, lr_scale=3.0)
+    model = GridBackbone(scene_info=scene_info(scene.num_images), **{**TINY, "upsample_steps": [],
+                                                                      "resolutions": [17, 33], "density_features": 8,
+                                                                      "appearance_features": 8, "hidden": 32})
+    rates = {name: 3.0 * lr for name, lr in model.default_lrs().items()}
+    opt = build_optimizer(model, None, TrainConfig(steps=400, pretrain_steps=0, group_lr=rates), lens_lr=0.0)
     for step in range(400):
         model.on_train_step(step)
-        out = model(scene.rays, training=True)
-        loss = (out.rgb - scene.rgb).square().mean() + sum(model.extra_losses(out, {}, step=step).values())
+        out = model(rays, training=True)
+        loss = (out.rgb - target).square().mean() + sum(model.extra_losses(out, {}, step=step).values())
         opt.zero_grad()
         loss.backward()
         opt.step()
-    rendered = model(scene.rays, training=False).rgb
-    assert fitcheck.psnr(rendered, scene.rgb) > 25.0
+    rendered = model(rays, training=False).rgb
+    assert psnr(rendered, target) > 25.0
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
@@ -580,17 +589,12 @@ def test_cuda_matches_cpu():
 
 @pytest.mark.parametrize("sampler", ["proposal", "field"])
 def test_grid_passes_the_backbone_contract(sampler):
-    from dofnerf.testing import check_backbone
-
     report = check_backbone(lambda info: GridBackbone(scene_info=info, **{**TINY, "sampler": sampler}))
     assert report["train"]["after"] < report["train"]["before"]
     assert report["train_dof"]["after"] < report["train_dof"]["before"]
 
 
 def test_grid_trains_through_both_phases_with_the_dof_plug_in(tmp_path):
-    from dofnerf.config import compose
-    from dofnerf.runs.run import train_run
-    from tests.integration.conftest import smoke_overrides
 
     metrics = train_run(compose(smoke_overrides(tmp_path, "backbone=grid")))
     assert metrics["status"] == "finished" and metrics["identity"]["backbone"] == "grid"

@@ -1,8 +1,6 @@
 """The built-in NeRF backbone: contract, numerics on hard cases, determinism, chunking, overfitting."""
 
 import inspect
-import time
-from importlib import resources
 
 import pytest
 import torch
@@ -10,6 +8,7 @@ from hydra.utils import instantiate
 from omegaconf import OmegaConf
 
 from dofnerf.api import Rays, RenderOutput, SceneInfo
+from dofnerf.config import compose
 from dofnerf.backbones.nerf.model import NeRFBackbone
 from dofnerf.errors import ConfigError
 from dofnerf.ops.volume import alpha_from_density, expected_t, sample_deltas, weights_from_alpha
@@ -177,7 +176,6 @@ def test_tiny_nerf_overfits_constant_colour():
     rays = ndc_rays(64, seed=1)
     target = torch.tensor([0.9, 0.2, 0.4]).expand(64, 3)
     opt = torch.optim.Adam(model.parameters(), lr=5e-3)
-    start = time.perf_counter()
     losses = []
     for _ in range(100):
         out = model(rays, training=True)
@@ -186,8 +184,7 @@ def test_tiny_nerf_overfits_constant_colour():
         loss.backward()
         opt.step()
         losses.append(float(loss.detach()))
-    assert losses[-1] < 0.02 * losses[0], (losses[0], losses[-1])
-    assert time.perf_counter() - start < 10.0
+    assert losses[-1] < 0.02 * losses[0], (losses[0], losses[-1])  # speed: the benchmarks, not a test
     torch.testing.assert_close(model(rays).rgb, target, atol=0.05, rtol=0)
 
 
@@ -207,8 +204,9 @@ def test_other_density_activations_render(activation):
 
 
 def test_yaml_instantiates_with_the_constructor_defaults():
-    text = resources.files("dofnerf.backbones.nerf.conf").joinpath("backbone/nerf.yaml").read_text()
-    cfg = OmegaConf.create(text)
+    """backbone=nerf (conf/backbone/nerf.yaml over its schema, NeRFConfig; no backbone_profile) is the
+    constructor's defaults."""
+    cfg = compose(["backbone=nerf", "profile=paper"]).backbone  # paper: no backbone_profile for nerf
     params = inspect.signature(NeRFBackbone.__init__).parameters
     defaults = {k: p.default for k, p in params.items() if k not in ("self", "scene_info")}
     assert {k: v for k, v in cfg.items() if k != "_target_"} == defaults

@@ -10,22 +10,27 @@ import torch
 
 from benchmarks import fitcheck
 from dofnerf.backbones.grid.model import GridBackbone
+from dofnerf.runs.scores import psnr
+from dofnerf.testing.scene import load_plane_scene
 
 from tests.backbones import TINY, scene_info
 
 
-def test_fitcheck_scene_is_consistent():
-    scene = fitcheck.make_scene(height=6, width=8, grid=2)
+def test_fitcheck_scene_is_consistent(tmp_path):
+    """The fit-check layout of a loaded scene: every view's rays and colours, the test views held out."""
+    loaded = load_plane_scene(tmp_path / "scene", num_views=4, height=6, width=8, holdout=2)
+    scene = fitcheck.FitScene.from_scene(loaded)
     assert scene.rgb.shape == (4 * 48, 3) and len(scene.rays) == 4 * 48
     assert scene.rays.ndc and torch.isfinite(scene.rays.directions).all()
-    assert math.isfinite(fitcheck.psnr(scene.rgb, scene.rgb * 0.5))
+    assert scene.held_out() == (0, 2) and scene.info.num_images == 4
+    assert math.isfinite(psnr(scene.rgb, scene.rgb * 0.5))
 
 
 def test_fitcheck_fits_a_built_in_scene_and_scores_every_test_view():
-    scene = fitcheck.builtin_scene("cards")
-    assert scene.height == 96 and scene.width == 128 and scene.num_views == 24
-    assert len(scene.rays) == scene.rgb.shape[0] == 24 * 96 * 128
-    assert len(scene.held_out()) == 3 and scene.held_out()[0] == scene.test_view
+    scene = fitcheck.builtin_scene("cards", overrides=["profile=smoke"])  # the smoke size: 32 x 24, 8 views
+    assert scene.height == 24 and scene.width == 32 and scene.num_views == 8
+    assert len(scene.rays) == scene.rgb.shape[0] == 8 * 24 * 32
+    assert scene.held_out() == (0, 4)
     torch.manual_seed(0)
     model = GridBackbone(scene_info=scene_info(scene.num_views), **TINY)
     history = fitcheck.fit(model, scene, steps=4, batch=64, eval_every=4, log=lambda _: None, lr_decay=0.1)
@@ -33,10 +38,10 @@ def test_fitcheck_fits_a_built_in_scene_and_scores_every_test_view():
     assert fitcheck._value("field") == "field" and fitcheck._value("[33, 65]") == [33, 65]
 
 
-def test_fitcheck_round_robin_variants_train_as_they_would_alone():
+def test_fitcheck_round_robin_variants_train_as_they_would_alone(tmp_path):
     """fit_variants steps several models in turn; each must get the batches and random draws of a plain
     fit of it (own generator, own global RNG state), so only the timing differs."""
-    scene = fitcheck.make_scene(height=12, width=16, grid=2)
+    scene = fitcheck.FitScene.from_scene(load_plane_scene(tmp_path / "scene", num_views=4, height=12, width=16))
 
     def model(**extra):
         torch.manual_seed(0)

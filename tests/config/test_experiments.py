@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import importlib.util
-
 import pytest
 from omegaconf import OmegaConf
 
+import dofnerf.data.scenes.catalog as catalog
 from dofnerf.config import CONF_DIR, compose
 from dofnerf.plugins import discover_plugins
 from dofnerf.report.collect import expand_sweep, key_from_config
@@ -22,13 +21,11 @@ PAPER_SCENES[6] = {"room", "camera"}
 NEEDS_DSNERF = {"paper/synth_dof_dsnerf", "bench/dof_dsnerf"}
 
 
-def _has_dsnerf() -> bool:
-    return "dsnerf" in {p.name for p in discover_plugins()}
-
-
 def _skip_without_dsnerf(name: str) -> None:
-    if ("dsnerf" in name or name.endswith("tab4")) and not _has_dsnerf():
-        pytest.skip("backbone plugin 'dsnerf' (plugins/dofnerf-dsnerf) is not installed yet")
+    """The dsnerf plugin ships in plugins/ and ``make test`` installs it: its absence is a failure."""
+    if "dsnerf" in name or name.endswith("tab4"):
+        assert "dsnerf" in {p.name for p in discover_plugins()}, (
+            "backbone plugin 'dsnerf' is not installed: pip install --no-deps -e plugins/dofnerf-dsnerf (make test does)")
 
 
 def _options(group: str) -> list[str]:
@@ -46,7 +43,7 @@ def test_experiment_and_sweep_files_exist():
     assert set(_options("experiment")) >= {
         "paper/real_dof", "paper/synth_dof", "paper/synth_dof_dsnerf", "paper/synth_aif", "paper/ablation_room",
         "paper/ablation_camera", "bench/dof", "bench/dof_dsnerf", "bench/aif"}
-    assert set(_options("sweep")) == {f"{s}/tab{n}" for s in ("paper", "bench") for n in range(2, 7)}
+    assert set(_options("sweep")) >= {f"{s}/tab{n}" for s in ("paper", "bench") for n in range(2, 7)}
     assert set(_options("cell")) == {"nerf", "aperture_only", "focus_only", "both"}
 
 
@@ -145,10 +142,6 @@ def test_bench_sweep_cells(table):
 
 
 def test_bench_scenes_exist_in_catalog():
-    if importlib.util.find_spec("dofnerf.data.scenes.catalog") is None:
-        pytest.skip("dofnerf.data.scenes.catalog is not written yet")
-    import dofnerf.data.scenes.catalog as catalog
-
     names = set(catalog.SCENE_NAMES)
     for table in BENCH_CELLS:
         cfg = OmegaConf.load(CONF_DIR / "sweep" / "bench" / f"tab{table}.yaml")

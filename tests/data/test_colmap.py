@@ -13,7 +13,9 @@ from dofnerf.cli.colmap import main as colmap_main
 from dofnerf.cli.colmap import parse
 from dofnerf.data.colmap import colmap_to_opengl_c2w, run_colmap, umeyama
 from dofnerf.data.llff import load_scene
+from dofnerf.data.llff_format import decode_poses_bounds
 from dofnerf.data.samplers import project_points, sparse_depth_targets
+from dofnerf.data.scenes.generate import generate_scene
 from dofnerf.errors import USER_ERROR_EXIT_CODE, DataError, DofnerfError
 from dofnerf.io import write_png
 
@@ -210,13 +212,11 @@ def test_colmap_axes_conversion():
     np.testing.assert_allclose(c2w, np.concatenate([np.eye(3), c[:, None]], axis=1))
 
 
+@pytest.mark.slow
 def test_colmap_on_builtin_scene_all_in_focus(tmp_path, monkeypatch, capsys):
-    """End to end on the built-in generator's scene (skipped until the generator is importable)."""
-    generate = pytest.importorskip("dofnerf.data.scenes.generate")
-    from dofnerf.data.llff_format import decode_poses_bounds
-
+    """End to end on the built-in generator's scene: structure from motion recovers its cameras."""
     monkeypatch.setenv("DOFNERF_CACHE", str(tmp_path / "cache"))
-    root = generate.generate_scene("cards", tmp_path / "cards", width=256, height=192, num_views=9,
+    root = generate_scene("cards", tmp_path / "cards", width=256, height=192, num_views=9,
                                    lens_samples=2, aa_samples=4)
     truth, _, _ = decode_poses_bounds(np.load(Path(root) / "poses_bounds.npy"))
     result = run_colmap(root, tmp_path / "sfm", camera_model="SIMPLE_PINHOLE")

@@ -354,7 +354,6 @@ def test_synthetic_defocus_truth_is_exact():
 
 
 def test_synthetic_protocol_on_generated_and_plain_llff_scene(tmp_path):
-    pytest.importorskip("dofnerf.ops.scatter")
     out = generate_scene("cards", tmp_path / "s", protocol="synthetic", **TINY)
     truth = json.loads((out / "lens_truth.json").read_text())
     kinds = sorted({e["kind"] for e in truth["images"]})

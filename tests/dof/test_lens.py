@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
@@ -28,11 +30,30 @@ def test_lens_values_and_groups():
     assert frozen.param_groups()["lens"] == [] and not list(frozen.parameters())
 
 
-def test_lens_pushed_towards_zero_keeps_a_gradient():
-    """relu(x) + 1e-5 dies at 0; softplus keeps a (small) non-zero gradient and a finite value."""
-    lens = LensParams(1, init_K=1e-4)
-    lens.K().sum().backward()
-    assert lens.raw_K.grad is not None and float(lens.raw_K.grad) > 0
+def _pushed_to_zero(K, raw: torch.Tensor, steps: int = 100, lr: float = 0.05) -> float:
+    """Drive ``K(raw)`` down by ``steps`` sign-gradient steps of ``lr`` on ``raw`` (Adam's step size at
+    the cpu profile's lens.lr), minimising K itself; returns the last gradient of raw."""
+    grad = float("nan")
+    for _ in range(steps):
+        raw.grad = None
+        K(raw).sum().backward()
+        grad = float(raw.grad)
+        with torch.no_grad():
+            raw -= lr * raw.grad.sign()
+    return grad
+
+
+@pytest.mark.parametrize("aperture_param", ["softplus", "log"])
+def test_lens_pushed_towards_zero_keeps_a_gradient(aperture_param):
+    """An aperture driven towards zero (100 steps of 0.05 on its raw value, minimising K: raw falls by
+    5, K by about e^5) stays finite and positive and keeps a non-zero gradient, so it can grow again;
+    the released code's relu(x) + 1e-5 dies there (the same push on it ends with a zero gradient)."""
+    lens = LensParams(1, init_K=1e-4, aperture_param=aperture_param)
+    grad = _pushed_to_zero(lambda raw: lens.K(), lens.raw_K)
+    K = float(lens.K())
+    assert math.isfinite(K) and 0 < K < 1e-4 * math.exp(-4) and grad > 0
+    relu_raw = torch.tensor([1e-4], requires_grad=True)
+    assert _pushed_to_zero(lambda raw: torch.relu(raw) + 1e-5, relu_raw) == 0.0
 
 
 def test_set_values_ignores_frozen_parameters():

@@ -18,14 +18,6 @@ pytestmark = pytest.mark.slow
 TIMEOUT_S = 900
 
 
-def _pipeline_ready() -> str | None:
-    try:
-        from dofnerf.data.scenes import builtin_scene_path  # noqa: F401
-    except ImportError as exc:
-        return f"built-in scene pipeline not importable yet ({exc})"
-    return None
-
-
 def _run(args, cwd):
     env = dict(os.environ, OMP_NUM_THREADS="1", HYDRA_FULL_ERROR="1")
     return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=env, capture_output=True, text=True,
@@ -33,9 +25,6 @@ def _run(args, cwd):
 
 
 def test_bench_tab6_smoke_sweep_and_report(tmp_path):
-    reason = _pipeline_ready()
-    if reason:
-        pytest.skip(reason)
     out_root = tmp_path / "runs"
     sweep = ["dofnerf.cli.train", "+sweep=bench/tab6", "profile=smoke", f"output_root={out_root}",
              "threads=1", "trainer.enable_progress_bar=false"]

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from dofnerf.config import compose
 from dofnerf.runs.run import train_run
@@ -234,31 +236,42 @@ def test_bad_config_values_stop_before_work(tmp_path):
     assert not list(tmp_path.rglob("metrics.json"))
 
 
-def test_main_job_prints_the_comparison_table(tmp_path):
-    """`make run`'s job, at smoke size: both methods train and the table names both with their renders."""
-    proc = _cli("dofnerf.cli.main_job", *smoke_overrides(tmp_path), cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = proc.stdout
+def test_main_job_prints_the_comparison_table(tmp_path, capfd, monkeypatch):
+    """`make run`'s job, at smoke size: both methods train (each its own dofnerf-train process) and the
+    table names both with their renders; the printed PSNRs and gain are those of the runs' metrics.json."""
+    from dofnerf.cli.main_job import run
+    from dofnerf.runs.record import MetricsRecord
+
+    monkeypatch.chdir(tmp_path)
+    assert run(smoke_overrides(tmp_path)) == 0
+    out = capfd.readouterr().out
     assert "DoF-NeRF vs NeRF, all-in-focus test views" in out
     lines = [line for line in out.splitlines() if line.startswith(("nerf ", "dof "))]
     assert len(lines) == 2 and all("renders" in line for line in lines)
-    assert "DoF-NeRF gain:" in out
+    psnr = {}
+    for line in lines:
+        method, printed, *_, renders = line.split()
+        record = MetricsRecord.read(Path(renders).parent)
+        assert record.identity.method == method and printed == f"{record.metrics.psnr:.3f}"
+        psnr[method] = record.metrics.psnr
+    gain = re.search(r"DoF-NeRF gain: ([+-][0-9.]+) dB PSNR", out)
+    assert gain is not None and gain.group(1) == f"{psnr['dof'] - psnr['nerf']:+.3f}"
 
 
 def test_run_config_without_aperture_param_loads_as_softplus(tmp_path):
     """Runs saved before lens.aperture_param existed were trained with softplus: eval / render of such
     a run must read its raw_K as softplus, not as the new default's log."""
-    from dofnerf.config import plain_config
     from dofnerf.data.from_config import load_scene_from_config
     from dofnerf.data.scene import scene_info_for
+    from dofnerf.runs.load import saved_module_config
     from dofnerf.train.module import DofNerfModule
 
     cfg = compose(smoke_overrides(tmp_path))
-    plain = plain_config(cfg, skip=("hydra", "run_name"))
-    assert plain["lens"]["aperture_param"] == "log"  # the current default
-    del plain["lens"]["aperture_param"]
+    saved = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))  # as .hydra/config.yaml reads
+    assert saved.lens.aperture_param == "log"  # the current default
+    del saved.lens["aperture_param"]
     scene = load_scene_from_config(cfg.data)
-    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
+    module = DofNerfModule(saved_module_config(saved), scene_info_for(scene), scene.num_images)
     assert module.lens.aperture_param == "softplus"
 
 
@@ -266,7 +279,7 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
     """Backbone groups get Backbone.adam_defaults() (the grid: instant-ngp's beta2 0.99, eps 1e-15) unless
     train.adam_betas / train.adam_eps say otherwise; the lens group keeps the framework's settings;
     Adam runs fused on CPU."""
-    from dofnerf.config import plain_config
+    from dofnerf.config import module_config
     from dofnerf.data.from_config import load_scene_from_config
     from dofnerf.data.scene import scene_info_for
     from dofnerf.train.module import DofNerfModule
@@ -275,8 +288,7 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
     def groups(*overrides):
         cfg = compose(smoke_overrides(tmp_path, *overrides))
         scene = load_scene_from_config(cfg.data)
-        module = DofNerfModule(plain_config(cfg, skip=("hydra", "run_name")), scene_info_for(scene),
-                               scene.num_images)
+        module = DofNerfModule(module_config(cfg), scene_info_for(scene), scene.num_images)
         opt = module.configure_optimizers()
         assert opt.defaults["fused"]
         return {g["name"]: (tuple(g["betas"]), g["eps"]) for g in opt.param_groups}

@@ -17,13 +17,29 @@ from dofnerf.ops.optics import (
 )
 
 
+# 35 mm at f/4 (D = 8.75 mm) focused at F = 2 m, objects at h = 1, 2 and 4 m. By hand, in fractions:
+# f D = 0.035 * 0.00875 = 49/160000 m^2 and F - f = 1.965 m = 393/200 m.
+HAND_LENS = {"focus_distance": 2.0, "focal_length": 0.035, "aperture_diameter": 0.035 / 4.0}
+HAND_DEPTHS = (1.0, 2.0, 4.0)
+#: Eq. 7, delta = f D |h - F| / (h (F - f)): h = 1: (49/160000) * 1 / (1 * 393/200) = 49/314400;
+#: h = 2: 0 (in focus); h = 4: (49/160000) * 2 / (4 * 393/200) = 49/628800 (metres).
+HAND_EXACT = (49 / 314400, 0.0, 49 / 628800)
+#: Eq. 8, delta = f D |1/F - 1/h|: h = 1: (49/160000) * 1/2 = 49/320000; h = 2: 0;
+#: h = 4: (49/160000) * 1/4 = 49/640000 (metres).
+HAND_APPROX = (49 / 320000, 0.0, 49 / 640000)
+
+
 def test_coc_exact_matches_hand_value_and_vanishes_at_focus():
-    f, D, F = 0.035, 0.035 / 4.0, 2.0  # 35 mm at f/4 focused at 2 m
-    h = torch.tensor([1.0, 2.0, 4.0], dtype=torch.float64)
-    got = coc_diameter_exact(h, F, f, D)
-    want = torch.tensor([f * D * abs(F - x) / (x * (F - f)) for x in (1.0, 2.0, 4.0)], dtype=torch.float64)
-    torch.testing.assert_close(got, want, rtol=1e-14, atol=0)
+    h = torch.tensor(HAND_DEPTHS, dtype=torch.float64)
+    got = coc_diameter_exact(h, **HAND_LENS)
+    torch.testing.assert_close(got, torch.tensor(HAND_EXACT, dtype=torch.float64), rtol=1e-14, atol=0)
     assert got[1] == 0
+
+
+def test_coc_approx_matches_hand_value():
+    h = torch.tensor(HAND_DEPTHS, dtype=torch.float64)
+    got = coc_diameter_approx(h, **HAND_LENS)
+    torch.testing.assert_close(got, torch.tensor(HAND_APPROX, dtype=torch.float64), rtol=1e-14, atol=0)
 
 
 def test_coc_approx_is_exact_times_focus_ratio():
@@ -33,8 +49,11 @@ def test_coc_approx_is_exact_times_focus_ratio():
     exact = coc_diameter_exact(h, F, f, D)
     approx = coc_diameter_approx(h, F, f, D)
     torch.testing.assert_close(exact, approx * F / (F - f), rtol=1e-12, atol=1e-18)
-    # Eq. 8 is linear in disparity: f D |1/F - 1/h|
-    torch.testing.assert_close(approx, f * D * (1 / F - 1 / h).abs(), rtol=1e-14, atol=0)
+    # Eq. 8 is linear in disparity: equal steps in 1/h give equal steps of the diameter on each side of F
+    disparity = torch.tensor([1 / 3.0 - 0.1, 1 / 3.0 - 0.2, 1 / 3.0 + 0.1, 1 / 3.0 + 0.2], dtype=torch.float64)
+    steps = coc_diameter_approx(1 / disparity, F, f, D)
+    torch.testing.assert_close(steps[1], 2 * steps[0], rtol=1e-12, atol=0)
+    torch.testing.assert_close(steps[2:], steps[:2], rtol=1e-12, atol=0)
 
 
 def test_K_and_f_number_round_trips():

@@ -30,8 +30,9 @@ def installed(distribution: str) -> bool:
 
 
 def need(distribution: str) -> None:
-    if not installed(distribution):
-        pytest.skip(f"{distribution} is not installed: pip install --no-deps -e plugins/{distribution} (make test does)")
+    # the bundled plugins ship in plugins/ and ``make test`` installs them: a missing one is a failure
+    assert installed(distribution), (
+        f"{distribution} is not installed: pip install --no-deps -e plugins/{distribution} (make test does)")
 
 
 def run(args, env_extra=None, timeout=120):

@@ -10,16 +10,13 @@ from pathlib import Path
 
 import pytest
 
-try:
-    md.distribution("dofnerf-example")
-except md.PackageNotFoundError:
-    pytest.skip(
-        "dofnerf-example is not installed: pip install --no-deps -e plugins/dofnerf-example (make test does)",
-        allow_module_level=True,
-    )
+from dofnerf.config import compose, instantiate
+from dofnerf.testing import check_backbone
 
-from dofnerf.config import compose, instantiate  # noqa: E402
-from dofnerf.testing import check_backbone  # noqa: E402
+
+def test_example_plugin_is_installed():
+    # it ships in plugins/ and ``make test`` installs it: a missing one fails here instead of skipping
+    md.distribution("dofnerf-example")
 
 
 def test_composes_with_its_profile_and_passes_the_contract():

@@ -19,6 +19,7 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from omegaconf import OmegaConf
+from omegaconf.errors import ValidationError
 
 from dofnerf.config import compose, validate_train_config
 from dofnerf.errors import USER_ERROR_EXIT_CODE, ConfigError
@@ -97,9 +98,10 @@ CLI_INVALID = {"train.lr=-0.001", "train.patch_size=1000", "backbone.n_coarse=0"
 
 @pytest.mark.parametrize("override,key", INVALID_NUMBERS, ids=[o for o, _ in INVALID_NUMBERS])
 def test_invalid_number_stops_before_any_work_in_process(tmp_path, override, key):
-    cfg = compose(smoke_overrides(tmp_path, override))
+    # a value of the wrong type (train.lr=true) stops at composition, one of the right type that cannot
+    # work (train.lr=-0.001) at validation: either way a one-line ConfigError naming the key
     with pytest.raises(ConfigError) as info:
-        train_run(cfg)
+        train_run(compose(smoke_overrides(tmp_path, override)))
     message = str(info.value)
     assert key in message and "\n" not in message, message
     _no_work_done(tmp_path)
@@ -198,7 +200,10 @@ def base_cfg(tmp_path_factory):
 def test_fuzzed_values_pass_or_raise_config_error(base_cfg, pairs):
     cfg = copy.deepcopy(base_cfg)
     for key, value in pairs:
-        OmegaConf.update(cfg, key, value, force_add=True)
+        try:
+            OmegaConf.update(cfg, key, value, force_add=True)
+        except (ValidationError, OverflowError):
+            return  # the typed config refuses the value itself (a wrong type, beyond float range)
     try:
         validate_train_config(cfg)
     except ConfigError as exc:

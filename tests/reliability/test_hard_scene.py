@@ -6,7 +6,8 @@ NonFiniteError and fails the test; on top of that the run must finish with finit
 learned lens values. Variants: the default method (gamma 2, physical units, data-driven lens init), the
 render helpers' gamma 4 with the released trainer's legacy units, a constant lens init with a large
 aperture so that the scatter runs with radii of several pixels at every joint step, and two with a
-softplus density so that the whole field is alive and learning (see VARIANTS).
+softplus density so that the whole field is alive and learning (see VARIANTS). In every variant the
+scatter runs at every joint step, with blur of several pixels, and moves the lens.
 """
 
 from __future__ import annotations
@@ -15,8 +16,10 @@ import math
 from pathlib import Path
 
 import pytest
+import torch
 
 from dofnerf.config import compose
+from dofnerf.dof.units import k_factor_for_units
 from dofnerf.runs.run import train_run
 
 from tests.integration.conftest import smoke_overrides
@@ -63,6 +66,20 @@ def test_hard_scene_trains_through_both_phases(tmp_path, variant):
     assert summary["scatter_steps"] + summary["scatter_skipped_in_focus"] + summary["in_focus_ray_steps"] == joint_steps
     if variant == "strong-blur":
         assert summary["scatter_steps"] == joint_steps  # the scatter ran at every joint step
+    # the scene is out of focus for real: the lens search (data init) finds a blur of several pixels in
+    # every training image, so no image counts as in focus and every joint step scatters its patch
+    if lens["init"] is not None:
+        assert all(row["K"] > 0 and row["best_blur_max_radius_px"] > 1.0 for row in lens["init"].values())
+    assert summary["scatter_steps"] == joint_steps and summary["in_focus_ray_steps"] == 0
+    # the lens learns only through the scatter: the apertures of the drawn images moved from their start
+    state = torch.load(Path(metrics["identity"]["run_dir"]) / "checkpoints" / "last.ckpt", map_location="cpu",
+                       weights_only=False)["state_dict"]
+    k_factor = k_factor_for_units(str(cfg.method.units))
+    final_K = (state["lens.raw_K"].double().exp() * k_factor).tolist()  # lens.aperture_param=log
+    start_K = {i: row["K"] for i, row in lens["init"].items()} if lens["init"] else None
+    moved = [i for i in (r["index"] for r in lens["per_image"])
+             if abs(final_K[i] - (start_K[i] if start_K else float(cfg.lens.init_K))) > 1e-4 * final_K[i]]
+    assert moved, "no aperture moved: the scatter gave the lens no gradient"
     if variant in LIVE:
         assert summary["scatter_steps"] >= 1
         curve = [p["psnr"] for p in metrics["curve"]]

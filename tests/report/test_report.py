@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import csv
 import io
+import os
 from pathlib import Path
 
 import pytest
@@ -127,16 +128,24 @@ def test_unlaunched_tables_are_listed(tab6):
     assert "+sweep=bench/tab3" in tab3 and "profile=smoke" in tab3  # the sibling table's overrides
 
 
+#: The authoritative transcription of the paper's tables, outside the repository (where it exists):
+#: $DOFNERF_PAPER_TABLES, else the project's shared copy.
+AUTHORITATIVE_TABLES = Path(os.environ.get("DOFNERF_PAPER_TABLES", "/work/shared/paper/tables.csv"))
+
+
 def test_reference_copies_identical_and_complete():
     packaged = reference_path().read_bytes()
     assert packaged == (REPO / "sweeps" / "reference" / "paper_tables.csv").read_bytes()
-    shared = Path("/work/shared/paper/tables.csv")
-    if shared.is_file():
-        assert packaged == shared.read_bytes()
     ref = load_reference()
     assert len(ref) == 14 + 16 + 16 + 16 + 8
     assert ref[(6, "camera", "nerf", "aperture_only")]["psnr"] == pytest.approx(26.639)
     assert ref[(4, "fern", "dsnerf", "baseline")]["psnr"] == pytest.approx(23.100)
+
+
+@pytest.mark.skipif(not AUTHORITATIVE_TABLES.is_file(),
+                    reason=f"no authoritative paper tables at {AUTHORITATIVE_TABLES} (set DOFNERF_PAPER_TABLES)")
+def test_reference_equals_the_authoritative_tables():
+    assert reference_path().read_bytes() == AUTHORITATIVE_TABLES.read_bytes()
 
 
 def test_fmt_never_turns_missing_into_zero():

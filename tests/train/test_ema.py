@@ -54,7 +54,6 @@ def test_update_matches_reference_reset_and_swap():
 def test_bad_ema_decay_is_a_config_error(tmp_path):
     from dofnerf.config import validate_train_config
 
-    for value in ("1.0", "-0.1", "abc"):
-        cfg = compose(["profile=smoke", f"output_root={tmp_path}", f"train.ema_decay={value}"])
+    for value in ("1.0", "-0.1", "abc"):  # abc: refused at composition (a float key), the others by validation
         with pytest.raises(ConfigError, match="train.ema_decay"):
-            validate_train_config(cfg)
+            validate_train_config(compose(["profile=smoke", f"output_root={tmp_path}", f"train.ema_decay={value}"]))

@@ -20,14 +20,6 @@ def train(args, tmp_path, timeout=120):
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
 
 
-def builtin_available() -> bool:
-    try:
-        from dofnerf.data.scenes import builtin_scene_path  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
 @pytest.fixture
 def scene(tmp_path):
     from dofnerf.testing.scene import write_plane_scene
@@ -54,7 +46,6 @@ def test_smoke_train_on_a_folder_scene(scene, tmp_path):
     _check_run(out, tmp_path)
 
 
-@pytest.mark.skipif(not builtin_available(), reason="the built-in scene generator (dofnerf.data.scenes) has not landed")
 def test_smoke_train_on_the_builtin_scene(tmp_path):
     _check_run(train(["data.sparse_points=groundtruth"], tmp_path, timeout=300), tmp_path)
 

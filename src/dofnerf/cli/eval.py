@@ -6,7 +6,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from dofnerf.cli._common import prepare_hydra, user_errors_exit
+from dofnerf.cli._common import prepare_hydra, run_hydra_app, user_errors_exit
 from dofnerf.runs.evaluate import evaluate_run
 from dofnerf.runs.machine import pick_device
 
@@ -24,7 +24,7 @@ def _app(cfg: DictConfig) -> None:
 
 def main() -> None:
     prepare_hydra()
-    _app()
+    run_hydra_app(_app)
 
 
 if __name__ == "__main__":

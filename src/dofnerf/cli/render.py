@@ -6,7 +6,7 @@ from __future__ import annotations
 import hydra
 from omegaconf import DictConfig
 
-from dofnerf.cli._common import prepare_hydra, user_errors_exit
+from dofnerf.cli._common import prepare_hydra, run_hydra_app, user_errors_exit
 from dofnerf.render import render_run
 
 
@@ -19,7 +19,7 @@ def _app(cfg: DictConfig) -> None:
 
 def main() -> None:
     prepare_hydra()
-    _app()
+    run_hydra_app(_app)
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ import time
 import hydra
 from omegaconf import DictConfig
 
-from dofnerf.cli._common import user_errors_exit
+from dofnerf.cli._common import run_hydra_app, user_errors_exit
 from dofnerf.data.scenes.catalog import list_scenes
 from dofnerf.data.scenes.generate import generate_scene
 from dofnerf.data.scenes.synthetic import synthesize_dof
@@ -24,16 +24,16 @@ from dofnerf.errors import ConfigError
 
 def run(cfg: DictConfig) -> None:
     """Carry out one invocation (see the module docstring)."""
-    if cfg.get("list"):
+    if cfg.list:
         for name, description in list_scenes():
             print(f"{name:<11} {description}")
         return
-    if cfg.get("synthesize"):
+    if cfg.synthesize:
         entries = synthesize_dof(str(cfg.synthesize), blur_parameter=float(cfg.blur_parameter), gamma=float(cfg.gamma),
                                  factor=cfg.factor, overwrite=bool(cfg.overwrite), write_truth=True)
         print(f"wrote {len(entries)} shallow-DoF images into {cfg.synthesize}/images/{{f4_bak,f4_obj}}")
         return
-    if cfg.get("out") in (None, ""):
+    if cfg.out in (None, ""):
         raise ConfigError("out is not set: give the folder to write the scene to (out=/path/to/folder)")
     start = time.perf_counter()
     out = generate_scene(
@@ -52,7 +52,7 @@ def _app(cfg: DictConfig) -> None:
 
 
 def main() -> None:
-    _app()
+    run_hydra_app(_app)
 
 
 if __name__ == "__main__":

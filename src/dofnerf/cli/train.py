@@ -17,7 +17,7 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig
 
-from dofnerf.cli._common import prepare_hydra, user_errors_exit
+from dofnerf.cli._common import prepare_hydra, run_hydra_app, user_errors_exit
 from dofnerf.errors import DofnerfError
 from dofnerf.runs.folder import mark_failed, resolve_run_dir
 from dofnerf.runs.objective import train_objective
@@ -60,7 +60,7 @@ def _is_multirun() -> bool:
 
 def main() -> None:
     prepare_hydra()
-    _app()
+    run_hydra_app(_app)
 
 
 if __name__ == "__main__":

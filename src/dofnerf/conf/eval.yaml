@@ -1,12 +1,11 @@
 # dofnerf-eval: re-score a finished run's test views (all-in-focus, no scatter).
-run_dir: ???
-checkpoint: null      # default: <run_dir>/checkpoints/last.ckpt
-lpips_net: null       # default: the run's eval.lpips_net
-device: auto
+# Keys, types and defaults: dofnerf.config.schema.EvalAppConfig (`dofnerf-eval --help` lists them).
 defaults:
+  - base_eval
   - _self_
-  - override hydra/job_logging: none   # no <job>.log file in the working folder (as dofnerf-scene)
+  - override hydra/job_logging: none   # no <job>.log file in the working folder
   - override hydra/hydra_logging: none
+  - override hydra/help: dofnerf
 hydra:
   run:
     dir: .

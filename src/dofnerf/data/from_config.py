@@ -5,64 +5,76 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Mapping
 
+from omegaconf import DictConfig, OmegaConf
+
+from dofnerf.config.schema import BuiltinDataConfig, DataConfig, data_schema
 from dofnerf.data.llff import load_scene
 from dofnerf.data.scene import SceneData
 from dofnerf.data.scenes.generate import builtin_scene_path
 from dofnerf.data.sparse import DEFAULT_COUNT, attach_sparse_points
 from dofnerf.errors import ConfigError, DataError
 
+#: The key of a plain ``data`` mapping (not a config key) that sets how many ground-truth sparse
+#: points are sampled (default :data:`dofnerf.data.sparse.DEFAULT_COUNT`).
+SPARSE_POINTS_COUNT_KEY = "sparse_points_count"
+#: Seed of the ground-truth sparse points of a folder scene (a built-in scene uses its scene_seed).
+FOLDER_SPARSE_POINTS_SEED = 0
+
+
+def data_config(data: Mapping[str, Any]) -> DictConfig:
+    """``data`` as a typed config node: a composed node as it is; a plain mapping (or a saved run's
+    node) merged onto its schema (:func:`dofnerf.config.schema.data_schema`), whose defaults fill what
+    it leaves out. Keys the schema does not know are dropped."""
+    if OmegaConf.is_config(data) and OmegaConf.get_type(data) in (DataConfig, BuiltinDataConfig):
+        return data
+    schema = data_schema(data)
+    values = OmegaConf.to_container(data, resolve=False) if OmegaConf.is_config(data) else dict(data)
+    known = set(OmegaConf.structured(schema).keys())
+    return OmegaConf.merge(OmegaConf.structured(schema), {k: v for k, v in values.items() if k in known})
+
 
 def scene_folder(data: Mapping[str, Any]) -> Path:
     """The folder of the configured scene; built-in scenes are generated into the cache once."""
-    kind = data.get("kind")
-    if kind == "builtin":
-        return Path(
-            builtin_scene_path(
-                str(data["scene"]),
-                width=int(data["width"]),
-                height=int(data["height"]),
-                num_views=int(data["num_views"]),
-                seed=int(data.get("scene_seed", 0)),
-            )
-        )
-    if kind == "folder":
-        root = data.get("root")
+    data = data_config(data)
+    if data.kind == "builtin":
+        return Path(builtin_scene_path(str(data.scene), width=int(data.width), height=int(data.height),
+                                       num_views=int(data.num_views), seed=int(data.scene_seed)))
+    if data.kind == "folder":
+        root = data.root
         if root in (None, "", "???"):
             raise ConfigError(
                 "data.root is not set: point it at the folder that holds your scenes "
                 "(data.root=/path/to/dataset, or export DOFNERF_DATA=/path/to/dataset)"
             )
-        folder = Path(str(root)).expanduser() / str(data["scene"])
+        folder = Path(str(root)).expanduser() / str(data.scene)
         if not folder.is_dir():
-            raise DataError(f"{folder}: scene folder not found (data.root={root}, data.scene={data['scene']})")
+            raise DataError(f"{folder}: scene folder not found (data.root={root}, data.scene={data.scene})")
         return folder
-    if kind == "path":
-        folder = Path(str(data["root"])).expanduser()
+    if data.kind == "path":
+        folder = Path(str(data.root)).expanduser()
         if not folder.is_dir():
             raise DataError(f"{folder}: scene folder not found (data.root)")
         return folder
-    raise ConfigError(f"data.kind={kind!r}: expected builtin, folder or path")
+    raise ConfigError(f"data.kind={data.kind!r}: expected builtin, folder or path")
 
 
 def load_scene_from_config(data: Mapping[str, Any]) -> SceneData:
-    """Load the configured scene into working units (see :func:`dofnerf.data.llff.load_scene`)."""
+    """Load the configured scene into working units (see :func:`dofnerf.data.llff.load_scene`).
+
+    ``data`` is the ``data`` node of a config, or a plain mapping of its keys (the schema's defaults
+    fill the rest), which may also say ``sparse_points_count``."""
+    count = int(data.get(SPARSE_POINTS_COUNT_KEY, DEFAULT_COUNT)) if not OmegaConf.is_config(data) else DEFAULT_COUNT
+    data = data_config(data)
     folder = scene_folder(data)
-    scene = load_scene(
-        folder,
-        layout=str(data.get("layout", "triplet")),
-        factor=int(data.get("factor", 1)),
-        holdout=int(data.get("holdout", 8)),
-        train_mix=str(data.get("train_mix", "alternate")),
-        ndc=bool(data.get("ndc", True)),
-        name=str(data["scene"]),
-    )
+    scene = load_scene(folder, layout=str(data.layout), factor=int(data.factor), holdout=int(data.holdout),
+                       train_mix=str(data.train_mix), ndc=bool(data.ndc), name=str(data.scene))
     # data.sparse_points: none | colmap (the folder's sparse_points.npz) | groundtruth (depth maps -> points)
     return attach_sparse_points(
         scene,
         folder,
-        data.get("sparse_points", "none"),
-        builtin=data.get("kind") == "builtin",
-        count=int(data.get("sparse_points_count", DEFAULT_COUNT)),
-        seed=int(data.get("scene_seed", 0)),
-        holdout=int(data.get("holdout", 8)),
+        data.sparse_points,
+        builtin=data.kind == "builtin",
+        count=count,
+        seed=int(data.scene_seed) if "scene_seed" in data else FOLDER_SPARSE_POINTS_SEED,
+        holdout=int(data.holdout),
     )

@@ -19,7 +19,15 @@ def _unit(v: Tensor) -> Tensor:
 
 
 def look_at(centre: Tensor, target: Tensor, up: Tensor) -> Tensor:
-    """Camera-to-world (3, 4) at ``centre`` looking at ``target`` (OpenGL: the camera looks down -z)."""
+    """Camera-to-world (3, 4) at ``centre`` looking at ``target`` (OpenGL: the camera looks down -z).
+
+    Example: a camera at z = 1 looking at the origin has the identity rotation::
+
+        >>> look_at(torch.tensor([0.0, 0.0, 1.0]), torch.zeros(3), torch.tensor([0.0, 1.0, 0.0]))
+        tensor([[1., 0., 0., 0.],
+                [0., 1., 0., 0.],
+                [0., 0., 1., 1.]])
+    """
     back = _unit(centre - target)
     right = _unit(torch.linalg.cross(up, back))
     true_up = torch.linalg.cross(back, right)
@@ -27,7 +35,15 @@ def look_at(centre: Tensor, target: Tensor, up: Tensor) -> Tensor:
 
 
 def mean_pose(poses: Tensor) -> Tensor:
-    """Average camera (3, 4) of (N, 3, 4) poses: mean centre, mean axes re-orthonormalised."""
+    """Average camera (3, 4) of (N, 3, 4) poses: mean centre, mean axes re-orthonormalised.
+
+    Example: two identity cameras 0.2 apart along x::
+
+        >>> poses = torch.eye(3, 4).repeat(2, 1, 1)
+        >>> poses[1, 0, 3] = 0.2
+        >>> mean_pose(poses)[:, 3]
+        tensor([0.1000, 0.0000, 0.0000])
+    """
     centre = poses[:, :, 3].mean(0)
     back = _unit(poses[:, :, 2].mean(0))
     up = poses[:, :, 1].mean(0)
@@ -44,6 +60,13 @@ def spiral_path(poses: Tensor, focus_depth: float, frames: int, *, rotations: fl
         poses: (N, 3, 4) training poses. focus_depth: distance to the look-at point (> 0).
     Returns:
         (frames, 3, 4).
+
+    Example::
+
+        >>> poses = torch.eye(3, 4).repeat(2, 1, 1)
+        >>> poses[1, 0, 3] = 0.2
+        >>> spiral_path(poses, focus_depth=4.0, frames=3).shape
+        torch.Size([3, 3, 4])
     """
     if frames <= 0:
         raise ValueError(f"frames must be positive, got {frames}")

@@ -14,7 +14,13 @@ from torch import Tensor
 
 
 def encoding_dim(dim: int, num_freqs: int, include_input: bool = True) -> int:
-    """Width of :func:`positional_encoding`'s output for a D-dimensional input."""
+    """Width of :func:`positional_encoding`'s output for a D-dimensional input.
+
+    Example: NeRF's 10 frequencies of a 3-D position::
+
+        >>> encoding_dim(3, 10)
+        63
+    """
     return dim * (int(include_input) + 2 * num_freqs)
 
 
@@ -27,7 +33,13 @@ def _frequencies(num_freqs: int, log_sampling: bool, like: Tensor) -> Tensor:
 def positional_encoding(
     x: Tensor, num_freqs: int, include_input: bool = True, log_sampling: bool = True
 ) -> Tensor:
-    """Frequency encoding: x (..., D) -> (..., D * (include_input + 2 * num_freqs)) (see module doc)."""
+    """Frequency encoding: x (..., D) -> (..., D * (include_input + 2 * num_freqs)) (see module doc).
+
+    Example: one 2-D point, one frequency: ``[x, sin x, cos x]``, each block two wide::
+
+        >>> positional_encoding(torch.tensor([[0.5, -1.0]]), 1)
+        tensor([[ 0.5000, -1.0000,  0.4794, -0.8415,  0.8776,  0.5403]])
+    """
     if num_freqs < 0:
         raise ValueError(f"num_freqs must be >= 0, got {num_freqs}")
     parts = [x] if include_input else []

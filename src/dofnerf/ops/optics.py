@@ -57,6 +57,12 @@ def coc_diameter_exact(
         The CoC diameter on the sensor, same unit, broadcast shape. Zero at ``depth == focus_distance``.
         No clamps: ``depth`` must be positive and ``focus_distance != focal_length`` (a lens focused at
         its own focal length images at infinity; the formula has a pole there).
+
+    Example (35 mm at f/4 focused at 2 m; objects at 1, 2 and 4 m)::
+
+        >>> h = torch.tensor([1.0, 2.0, 4.0], dtype=torch.float64)
+        >>> coc_diameter_exact(h, 2.0, 0.035, 0.035 / 4)
+        tensor([1.5585e-04, 0.0000e+00, 7.7926e-05], dtype=torch.float64)
     """
     h, F = _t(depth), _t(focus_distance)
     return _t(focal_length) * aperture_diameter * (F - h).abs() / (h * (F - focal_length))
@@ -72,6 +78,12 @@ def coc_diameter_approx(
 
     Linear in disparity 1/h, which is why the defocus radius is ``K (d - d_F)``. Same arguments and
     units as :func:`coc_diameter_exact`; the ratio exact/approx is ``F / (F - f)``.
+
+    Example (the lens of :func:`coc_diameter_exact`'s example)::
+
+        >>> h = torch.tensor([1.0, 2.0, 4.0], dtype=torch.float64)
+        >>> coc_diameter_approx(h, 2.0, 0.035, 0.035 / 4)
+        tensor([1.5313e-04, 0.0000e+00, 7.6563e-05], dtype=torch.float64)
     """
     h, F = _t(depth), _t(focus_distance)
     return _t(focal_length) * aperture_diameter * (1.0 / F - 1.0 / h).abs()
@@ -82,24 +94,47 @@ def aperture_K_from_lens(focal_px: Tensor | float, aperture_diameter: Tensor | f
 
     Eq. 8 in pixels gives the CoC *diameter* ``f_px D |d - d_F|``; K is the slope of the *radius*,
     hence the factor 1/2. ``aperture_diameter`` is in the scene's length unit (disparity is 1/that unit).
+
+    Example: a 400 px focal length and a 0.02 aperture give 4 px of radius per unit disparity::
+
+        >>> aperture_K_from_lens(400.0, 0.02)
+        tensor(4., dtype=torch.float64)
     """
     return _t(focal_px) * aperture_diameter / 2.0
 
 
 def aperture_diameter_from_K(K: Tensor | float, focal_px: Tensor | float) -> Tensor:
-    """Inverse of :func:`aperture_K_from_lens`: ``D = 2 K / f_px`` (scene length units)."""
+    """Inverse of :func:`aperture_K_from_lens`: ``D = 2 K / f_px`` (scene length units).
+
+    Example::
+
+        >>> aperture_diameter_from_K(4.0, 400.0)
+        tensor(0.0200, dtype=torch.float64)
+    """
     return 2.0 * _t(K) / focal_px
 
 
 def f_number_from_aperture_diameter(
     focal_length: Tensor | float, aperture_diameter: Tensor | float
 ) -> Tensor:
-    """f-number ``N = f / D`` (focal length and aperture diameter in the same unit)."""
+    """f-number ``N = f / D`` (focal length and aperture diameter in the same unit).
+
+    Example::
+
+        >>> f_number_from_aperture_diameter(0.05, 0.0125)
+        tensor(4., dtype=torch.float64)
+    """
     return _t(focal_length) / aperture_diameter
 
 
 def aperture_diameter_from_f_number(focal_length: Tensor | float, f_number: Tensor | float) -> Tensor:
-    """Aperture diameter ``D = f / N`` (same unit as ``focal_length``)."""
+    """Aperture diameter ``D = f / N`` (same unit as ``focal_length``).
+
+    Example::
+
+        >>> aperture_diameter_from_f_number(0.05, 4.0)
+        tensor(0.0125, dtype=torch.float64)
+    """
     return _t(focal_length) / f_number
 
 
@@ -139,6 +174,11 @@ def defocus_radius(
 
     Returns:
         (B, ...) signed radius; |S| is the CoC radius r in pixels. Differentiable in all three inputs.
+
+    Example: one image (B = 1) with K = 8 focused at disparity 0.5; nearer than focus is positive::
+
+        >>> defocus_radius(torch.tensor([[0.25, 0.5, 0.875]]), torch.tensor([8.0]), torch.tensor([0.5]))
+        tensor([[-2.,  0.,  3.]])
     """
     if not isinstance(disparity, Tensor):
         raise ValueError(f"disparity must be a tensor, got {type(disparity).__name__}")
@@ -171,6 +211,11 @@ def polygon_aperture_factor(
 
     Returns:
         k in [cos(pi/n), 1], broadcast shape of dx and dy.
+
+    Example: a hexagon, towards a vertex (1), an edge midpoint (cos 30 degrees) and the opposite vertex::
+
+        >>> polygon_aperture_factor(torch.tensor([1.0, 0.0, -1.0]), torch.tensor([0.0, 1.0, 0.0]), 6)
+        tensor([1.0000, 0.8660, 1.0000])
     """
     if isinstance(blades, bool) or not isinstance(blades, int) or blades < 3:
         raise ValueError(f"blades must be an integer >= 3, got {blades!r}")

@@ -29,7 +29,13 @@ CDF_MIN_STEP = 1e-10
 
 
 def midpoints(t: Tensor) -> Tensor:
-    """Midpoints of consecutive samples: (N, S) -> (N, S - 1)."""
+    """Midpoints of consecutive samples: (N, S) -> (N, S - 1).
+
+    Example::
+
+        >>> midpoints(torch.tensor([[0.0, 1.0, 3.0]]))
+        tensor([[0.5000, 2.0000]])
+    """
     return 0.5 * (t[..., 1:] + t[..., :-1])
 
 
@@ -48,6 +54,11 @@ def stratified_t(
     each sample is drawn uniformly in its stratum (between the midpoints around it; the first and
     last strata are half-width and end at near / far), so the result stays sorted and inside
     [near, far]. Without it the result is deterministic.
+
+    Example (one ray on [0, 1], unperturbed)::
+
+        >>> stratified_t(torch.tensor([0.0]), torch.tensor([1.0]), 5, perturb=False)
+        tensor([[0.0000, 0.2500, 0.5000, 0.7500, 1.0000]])
     """
     if near.dim() != 1 or near.shape != far.shape:
         raise ValueError(f"near and far must both be (N,), got {tuple(near.shape)}, {tuple(far.shape)}")
@@ -84,6 +95,11 @@ def sample_pdf(
     (NeRF's eval setting), else u ~ U[0, 1). The result is sorted when ``deterministic`` (not
     otherwise), lies in [bins[:, 0], bins[:, -1]] and carries no gradient to ``weights`` in a useful
     sense: callers detach it, as NeRF does. All-zero weights give uniform samples.
+
+    Example: all the weight on the second of two bins [0, 1], [1, 2]::
+
+        >>> sample_pdf(torch.tensor([[0.0, 1.0, 2.0]]), torch.tensor([[0.0, 1.0]]), 3, deterministic=True)
+        tensor([[0.0000, 1.5000, 2.0000]])
     """
     if bins.dim() != 2 or weights.dim() != 2 or bins.shape[0] != weights.shape[0]:
         raise ValueError(f"bins (N, B+1) and weights (N, B) expected, got {tuple(bins.shape)}, {tuple(weights.shape)}")

@@ -163,6 +163,11 @@ def scatter_reach(defocus: Tensor) -> int:
 
     All radii 0 give R = 1 (a 3x3 gather). The op further clips the offsets to what fits in the image
     (|dy| <= H - 1, |dx| <= W - 1), so radii larger than the image cost no more than the image.
+
+    Example::
+
+        >>> scatter_reach(torch.tensor([[[0.0, 1.5], [-2.2, 0.3]]]))
+        3
     """
     if defocus.numel() == 0:
         return 1
@@ -415,6 +420,19 @@ def scatter_defocus(
     Cost: one pass per offset in [-R, R]^2, R = ``scatter_reach(defocus)`` clipped to the image; all radii
     0 gives 9 offsets. Memory: O(B H W C), independent of R. Raises ValueError naming the argument for
     wrong shapes, dtypes, devices, NaN/inf, negative radiance, gamma <= 0 or blades < 3.
+
+    Example: one bright pixel blurred with radius 1.5 everywhere spreads into a 5 x 5 disc (gamma 1
+    keeps the total light; the weights of Algorithm 1 taper off past the radius)::
+
+        >>> radiance = torch.zeros(1, 5, 5, 3)
+        >>> radiance[0, 2, 2] = 1.0
+        >>> out = scatter_defocus(radiance, torch.full((1, 5, 5), 1.5), gamma=1.0)
+        >>> out.shape
+        torch.Size([1, 5, 5, 3])
+        >>> out[0, 2, :, 0]
+        tensor([0.0034, 0.1282, 0.1302, 0.1282, 0.0034])
+        >>> bool(torch.allclose(out[0, :, 2, 0], out[0, 2, :, 0]))  # round aperture: symmetric
+        True
     """
     _check_inputs(radiance, defocus, gamma, blades, rotation)
     gamma = float(gamma)

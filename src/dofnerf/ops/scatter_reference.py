@@ -39,6 +39,16 @@ def scatter_defocus_reference(
     """Algorithm 1 in float64, source by source. Same signature and checks as ``scatter_defocus``.
 
     Returns a float64 (B, H, W, C) tensor on the CPU.
+
+    Example (the fast op agrees with it)::
+
+        >>> from dofnerf.ops.scatter import scatter_defocus
+        >>> radiance = torch.zeros(1, 5, 5, 3, dtype=torch.float64)
+        >>> radiance[0, 2, 2] = 1.0
+        >>> defocus = torch.full((1, 5, 5), 1.5, dtype=torch.float64)
+        >>> reference = scatter_defocus_reference(radiance, defocus, gamma=1.0)
+        >>> bool(torch.allclose(scatter_defocus(radiance, defocus, gamma=1.0), reference, atol=1e-12))
+        True
     """
     _check_inputs(radiance, defocus, gamma, blades, rotation)
     gamma = float(gamma)

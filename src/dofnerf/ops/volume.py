@@ -68,7 +68,13 @@ class _TruncExp(torch.autograd.Function):
 
 
 def trunc_exp(x: Tensor) -> Tensor:
-    """Truncated exponential (see :data:`TRUNC_EXP_MAX_INPUT`): (...) -> (...), never inf."""
+    """Truncated exponential (see :data:`TRUNC_EXP_MAX_INPUT`): (...) -> (...), never inf.
+
+    Example (e^100 is capped at e^15, about 3.3e6)::
+
+        >>> trunc_exp(torch.tensor([0.0, 1.0, 100.0]))
+        tensor([1.0000e+00, 2.7183e+00, 3.2690e+06])
+    """
     return _TruncExp.apply(x)
 
 
@@ -83,7 +89,13 @@ DENSITY_ACTIVATIONS: Mapping[str, Callable[[Tensor], Tensor]] = {
 
 
 def activate_density(raw: Tensor, kind: str = "relu") -> Tensor:
-    """Raw density (N, S) -> non-negative density sigma (N, S), by ``kind`` in DENSITY_ACTIVATIONS."""
+    """Raw density (N, S) -> non-negative density sigma (N, S), by ``kind`` in DENSITY_ACTIVATIONS.
+
+    Example::
+
+        >>> activate_density(torch.tensor([[-1.0, 2.0]]), "relu")
+        tensor([[0., 2.]])
+    """
     try:
         fn = DENSITY_ACTIVATIONS[kind]
     except KeyError:
@@ -110,6 +122,11 @@ def sample_deltas(t: Tensor, t_far: Tensor, directions_norm: Tensor | None = Non
     the last sample opaque whenever its density is not exactly zero. That turns every ray's residual
     transmittance into colour and depth of the last sample; here it stays with the far bound (see
     :func:`expected_t`), and ``acc`` keeps meaning "how much the ray hit".
+
+    Example (one ray, samples at 0, 0.25, 0.5, far bound 1)::
+
+        >>> sample_deltas(torch.tensor([[0.0, 0.25, 0.5]]), torch.tensor([1.0]))
+        tensor([[0.2500, 0.2500, 0.5000]])
     """
     _check_rays_samples("t", t)
     if t_far.shape != t.shape[:1]:
@@ -130,6 +147,11 @@ def alpha_from_density(density: Tensor, deltas: Tensor) -> Tensor:
 
     Computed as ``-expm1(-sigma delta)``, accurate for small sigma * delta (where ``1 - exp`` loses
     all digits in float32). Inputs are non-negative, so alpha is in [0, 1].
+
+    Example: empty, sigma delta = 1 (1 - 1/e), and opaque::
+
+        >>> alpha_from_density(torch.tensor([[0.0, 2.0, 1e9]]), torch.tensor([[0.5, 0.5, 0.5]]))
+        tensor([[0.0000, 0.6321, 1.0000]])
     """
     if density.shape != deltas.shape:
         raise ValueError(
@@ -147,6 +169,12 @@ def weights_from_alpha(alpha: Tensor) -> tuple[Tensor, Tensor]:
     used in the weights so that ``sum_i w_i = 1 - T_S`` exactly (telescoping): acc never exceeds 1
     beyond rounding. The gradient of alpha above the clamp is lost; there d alpha / d sigma is
     already below 1e-6 * delta.
+
+    Example::
+
+        >>> weights, transmittance = weights_from_alpha(torch.tensor([[0.5, 0.5, 1.0]]))
+        >>> weights, transmittance
+        (tensor([[0.5000, 0.2500, 0.2500]]), tensor([[1.0000, 0.5000, 0.2500]]))
     """
     _check_rays_samples("alpha", alpha)
     alpha = alpha.clamp(max=1.0 - ALPHA_MAX_GAP)
@@ -178,6 +206,12 @@ def distortion_loss(weights: Tensor, s_edges: Tensor) -> Tensor:
     must be sorted along each ray; pass them normalised to [0, 1] per ray (``(t - near) / (far - near)``)
     so that the loss does not scale with the scene's units. The double sum is computed in O(S) from
     exclusive prefix sums: ``2 sum_i w_i (m_i W_<i - (wm)_<i)``.
+
+    Example: half the weight on each of two adjacent intervals of width 0.5
+    (``2 * 0.25 * 0.5 + (0.25 * 0.5 + 0.25 * 0.5) / 3 = 1/3``)::
+
+        >>> distortion_loss(torch.tensor([[0.5, 0.5]]), torch.tensor([[0.0, 0.5, 1.0]]))
+        tensor([0.3333])
     """
     _check_rays_samples("weights", weights)
     if s_edges.shape != (weights.shape[0], weights.shape[1] + 1):
@@ -206,6 +240,11 @@ def composite(values: Tensor, weights: Tensor) -> Tensor:
 
     ``sum_i w_i v_i``, not divided by the accumulation (as the paper and NeRF): a ray through empty
     space renders black (0), and a white background, if wanted, is ``+ (1 - acc)`` by the caller.
+
+    Example::
+
+        >>> composite(torch.tensor([[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]]), torch.tensor([[0.25, 0.5]]))
+        tensor([[0.2500, 0.5000, 0.0000]])
     """
     if values.dim() != 3 or values.shape[:2] != weights.shape:
         raise ValueError(
@@ -216,7 +255,13 @@ def composite(values: Tensor, weights: Tensor) -> Tensor:
 
 
 def accumulation(weights: Tensor) -> Tensor:
-    """Accumulated opacity ``sum_i w_i``: (N, S) -> (N,), in [0, 1] up to rounding."""
+    """Accumulated opacity ``sum_i w_i``: (N, S) -> (N,), in [0, 1] up to rounding.
+
+    Example::
+
+        >>> accumulation(torch.tensor([[0.25, 0.5]]))
+        tensor([0.7500])
+    """
     _check_rays_samples("weights", weights)
     return weights.sum(dim=-1)
 
@@ -230,6 +275,12 @@ def expected_t(weights: Tensor, t_mid: Tensor, t_far: Tensor) -> Tensor:
     wherever acc = 1 and differs from it only where acc < 1, where the paper's version is undefined
     (acc = 0) or pulled towards the few samples that were hit. ``t_mid`` is the representative t of
     each sample (the sample position for NeRF's point samples).
+
+    Example: weight 0.75 at t = 0.2 and 0.6; the remaining 0.25 ends on the far bound 1
+    (``0.05 + 0.3 + 0.25``)::
+
+        >>> expected_t(torch.tensor([[0.25, 0.5]]), torch.tensor([[0.2, 0.6]]), torch.tensor([1.0]))
+        tensor([0.6000])
     """
     if weights.shape != t_mid.shape:
         raise ValueError(
@@ -246,6 +297,11 @@ def ndc_disparity(t_ndc: Tensor, ndc_near: float) -> Tensor:
 
     In NeRF's NDC warp, ``1 - t_ndc = ndc_near / |z|``, so 1/|z| is linear in t and needs no
     reciprocal. Clamped to at least :data:`NDC_MIN_DISPARITY` (t past the far plane by rounding).
+
+    Example (the near plane, halfway, the far plane at infinity)::
+
+        >>> ndc_disparity(torch.tensor([0.0, 0.5, 1.0]), 1.0)
+        tensor([1.0000, 0.5000, 0.0000])
     """
     if not ndc_near > 0:
         raise ValueError(f"ndc_near must be positive, got {ndc_near}")
@@ -253,7 +309,13 @@ def ndc_disparity(t_ndc: Tensor, ndc_near: float) -> Tensor:
 
 
 def metric_disparity(depth_z: Tensor, min_depth: float = METRIC_MIN_DEPTH) -> Tensor:
-    """Inverse depth ``1 / max(z, min_depth)`` of a metric z-depth (N,) -> (N,) (see METRIC_MIN_DEPTH)."""
+    """Inverse depth ``1 / max(z, min_depth)`` of a metric z-depth (N,) -> (N,) (see METRIC_MIN_DEPTH).
+
+    Example::
+
+        >>> metric_disparity(torch.tensor([2.0, 4.0]))
+        tensor([0.5000, 0.2500])
+    """
     if not min_depth > 0:
         raise ValueError(f"min_depth must be positive, got {min_depth}")
     return 1.0 / depth_z.clamp(min=min_depth)
@@ -267,6 +329,11 @@ def ray_disparity(t_hit: Tensor, *, ndc: bool, ndc_near: float = 1.0) -> Tensor:
     convention: ``d = R (x, y, -1)``), so ``o + t d`` lies t in front of the camera along its viewing
     axis, for any camera orientation. (A data source with unit directions would need ``t * (d . axis)``;
     the camera axis is not part of :class:`dofnerf.api.Rays`.)
+
+    Example::
+
+        >>> ray_disparity(torch.tensor([0.5]), ndc=True)
+        tensor([0.5000])
     """
     if ndc:
         return ndc_disparity(t_hit, ndc_near)

@@ -109,7 +109,7 @@ def lens_report(module, scene) -> Optional[dict]:
     focus = module.lens.focus_disparity().detach().cpu()
     scale = float(scene.scale)
     truth = scene.lens_truth
-    units = module.cfg["method"]["units"]
+    units = module.cfg.method.units
     rows = []
     for index in scene.train_ids.tolist():
         row: dict[str, Any] = {

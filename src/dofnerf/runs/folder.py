@@ -68,7 +68,7 @@ def save_config_copy(cfg: DictConfig, run_dir: Path) -> None:
 def find_resume_checkpoint(cfg: DictConfig, run_dir: Path) -> Optional[str]:
     """The checkpoint to resume from (``resume``): the run folder's last.ckpt when ``true`` and it
     exists, a given checkpoint file, or None (``false``, or nothing to resume)."""
-    resume = cfg.get("resume", True)
+    resume = cfg.resume
     if resume in (False, None, "false"):
         return None
     if resume is True or resume == "true":
@@ -179,7 +179,7 @@ def claim_run_folder(cfg: DictConfig, run_dir: Path, identity: dict) -> Optional
 
     Otherwise record the configuration in run_config.json and return None (train or resume).
     """
-    force = bool(cfg.get("force", False))
+    force = bool(cfg.force)
     stored = stored_identity(run_dir)
     if stored is not None and stored["config_hash"] != identity["config_hash"] and not force:
         own = default_run_dir(cfg)

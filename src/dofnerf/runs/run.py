@@ -15,7 +15,7 @@ import lightning as L
 import torch
 from omegaconf import DictConfig
 
-from dofnerf.config import config_hash, group_choice, hashed_config, plain_config, validate_train_config
+from dofnerf.config import config_hash, group_choice, hashed_config, module_config, validate_train_config
 from dofnerf.data.datamodule import DofDataModule
 from dofnerf.data.from_config import load_scene_from_config
 from dofnerf.data.scene import scene_info_for
@@ -47,14 +47,14 @@ def train_run(cfg: DictConfig, run_dir: Optional[Path] = None) -> dict:
 
     ``run_dir``: the run folder (default: Hydra's output folder, see :func:`resolve_run_dir`)."""
     validate_train_config(cfg)
-    set_threads(cfg.get("threads"))
+    set_threads(cfg.threads)
     quiet_lightning()
     run_dir = resolve_run_dir(cfg) if run_dir is None else Path(run_dir)
     identity = run_identity(cfg)
     finished = claim_run_folder(cfg, run_dir, identity)
     if finished is not None:
         return finished
-    if cfg.get("reuse_from") and not cfg.get("force", False) and not (run_dir / "checkpoints" / "last.ckpt").is_file():
+    if cfg.reuse_from and not cfg.force and not (run_dir / "checkpoints" / "last.ckpt").is_file():
         reused = reuse_finished_run(cfg, run_dir, Path(str(cfg.reuse_from)))
         if reused is not None:
             return reused
@@ -78,12 +78,12 @@ def train_run(cfg: DictConfig, run_dir: Optional[Path] = None) -> dict:
         anchor_mode=str(train.anchor_mode),
         seed=int(cfg.seed),
         num_pretrain_steps=int(train.pretrain_steps),
-        sparse_batch_rays=int(train.get("sparse_batch_rays", 512)),
+        sparse_batch_rays=int(train.sparse_batch_rays),
     )
     datamodule.setup()
-    plain = plain_config(cfg)
-    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images, identity=identity,
-                           lens_group_of_image=lens_group_of_image(cfg, scene))
+    module_cfg = module_config(cfg)
+    module = DofNerfModule(module_cfg, scene_info_for(scene), scene.num_images, identity=identity,
+                           lens_group_of_image=lens_group_of_image(module_cfg, scene))
 
     ckpt_path = find_resume_checkpoint(cfg, run_dir)
     if ckpt_path is not None:
@@ -93,7 +93,7 @@ def train_run(cfg: DictConfig, run_dir: Optional[Path] = None) -> dict:
     trainer = build_trainer(cfg, run_dir, curve)
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
     if module.global_step < int(train.steps):
-        if train.get("stop_at_step") is not None:
+        if train.stop_at_step is not None:
             trainer.save_checkpoint(str(run_dir / "checkpoints" / "last.ckpt"))
             print(f"stopped at step {module.global_step} (train.stop_at_step); rerun to resume")
             return {"status": "stopped", "steps": int(module.global_step)}

@@ -31,7 +31,7 @@ _LPIPS_WEIGHTS = {"alex": ("AlexNet_Weights", "IMAGENET1K_V1"), "vgg": ("VGG16_W
 
 def psnr(prediction: Tensor, target: Tensor) -> float:
     """PSNR in dB of (H, W, 3) images in [0, 1] (torchmetrics, data_range 1)."""
-    return float(peak_signal_noise_ratio(prediction.clamp(0, 1).double(), target.double(), data_range=1.0))
+    return float(peak_signal_noise_ratio(prediction.detach().clamp(0, 1).double(), target.double(), data_range=1.0))
 
 
 def psnr_from_mse(mse: float) -> float:

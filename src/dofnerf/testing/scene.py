@@ -1,4 +1,4 @@
-"""A tiny analytic scene folder for end-to-end plugin tests (no scene generator, no downloads).
+"""The test scene: a tiny analytic scene folder for end-to-end tests (no scene generator, no downloads).
 
 Two textured planes facing the cameras (a foreground card in front of a background wall), cameras on
 a small grid in the plane z = 0 looking down -z (OpenGL axes, dataset units). Written in the triplet
@@ -14,7 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from dofnerf.data.layout import DEPTH_FOLDER, IMAGES_FOLDER, KINDS, POSES_BOUNDS_FILE
+from dofnerf.data.llff import load_scene
 from dofnerf.data.llff_format import encode_poses_bounds
+from dofnerf.data.scene import SceneData
 from dofnerf.io import write_png
 
 CARD_DEPTH = 4.0
@@ -66,3 +68,11 @@ def write_plane_scene(folder: str | Path, *, num_views: int = 8, height: int = 2
             (folder / DEPTH_FOLDER).mkdir(exist_ok=True)
             np.save(folder / DEPTH_FOLDER / f"{k:03d}.npy", depth_map)
     return folder
+
+
+def load_plane_scene(folder: str | Path, *, num_views: int = 8, height: int = 24, width: int = 32,
+                     focal_px: float = 28.0, holdout: int = 4) -> SceneData:
+    """Write the scene into ``folder`` (:func:`write_plane_scene`) and load it as training does
+    (:func:`dofnerf.data.llff.load_scene`: triplet layout, NDC rays, every ``holdout``-th view a test view)."""
+    write_plane_scene(folder, num_views=num_views, height=height, width=width, focal_px=focal_px)
+    return load_scene(folder, layout="triplet", factor=1, holdout=holdout, train_mix="f11", ndc=True)

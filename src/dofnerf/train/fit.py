@@ -64,7 +64,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path, curve: CurveCallback) -> L.Tra
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
     enable_bar = bool(trainer_kwargs.pop("enable_progress_bar", True))
     callbacks = [curve, checkpoint]
-    if train.get("stop_at_step") is not None:
+    if train.stop_at_step is not None:
         callbacks.append(StopAtStep(int(train.stop_at_step)))
     if enable_bar and sys.stdout.isatty():
         callbacks.append(PhaseProgressBar(refresh_rate=max(1, int(train.steps) // PROGRESS_BAR_UPDATES)))

@@ -16,6 +16,7 @@ from typing import Optional
 import torch
 from torch import Tensor
 
+from dofnerf.config.schema import LensConfig
 from dofnerf.data.rays import image_rays
 from dofnerf.dof.estimate import ImageEvidence, estimate_lenses, summarise
 from dofnerf.dof.init import pair_max_radius
@@ -54,8 +55,8 @@ def lens_evidence(module, scene, patch_size: int, patches: int) -> dict[int, Ima
     """Training image index -> :class:`~dofnerf.dof.estimate.ImageEvidence`: ``patches`` patches of
     ``patch_size`` px on a grid over each training image, rendered by ``module.backbone`` (evaluation
     mode), with their disparity in the lens model's units and the observed patches."""
-    units = module.cfg["method"]["units"]
-    chunk = int(module.cfg.get("eval", {}).get("chunk_rays", 8192))
+    units = module.cfg.method.units
+    chunk = int(module.cfg.eval.chunk_rays)
     P = patch_size
     anchors = probe_anchors(scene.height, scene.width, P, count=patches)
     sel = torch.cat(
@@ -87,22 +88,22 @@ def search_lens(module) -> Optional[dict]:
     best_blur_max_radius_px, in_focus, group_gain, group_radius_px}}``), or None without a search
     (``lens.init=constant`` or ``truth``).
     """
-    lens_cfg = module.cfg["lens"]
-    if lens_cfg["init"] == "truth":
+    lens_cfg = module.cfg.lens
+    if lens_cfg.init == "truth":
         lens_from_truth(module)
         return None
-    if lens_cfg["init"] != "data":
+    if lens_cfg.init != "data":
         return None
     scene = module.datamodule.scene
-    gamma = float(module.cfg["method"]["gamma"])
-    P = min(int(module.cfg["train"]["patch_size"]), scene.height, scene.width)
-    evidence = lens_evidence(module, scene, P, int(lens_cfg.get("init_patches", 4)))
+    gamma = float(module.cfg.method.gamma)
+    P = min(int(module.cfg.train.patch_size), scene.height, scene.width)
+    evidence = lens_evidence(module, scene, P, int(lens_cfg.init_patches))
     groups = {i: int(module.lens.group_of_image[i]) for i in evidence}
     estimates = estimate_lenses(
         evidence, groups, gamma=gamma, patch_size=P,
-        in_focus_max_radius_px=float(lens_cfg.get("init_in_focus_max_radius_px", 0.0)),
-        in_focus_tolerance=float(lens_cfg.get("init_in_focus_tolerance", 0.0)),
-        refine=bool(lens_cfg.get("init_refine", False)),
+        in_focus_max_radius_px=float(lens_cfg.init_in_focus_max_radius_px),
+        in_focus_tolerance=float(lens_cfg.init_in_focus_tolerance),
+        refine=bool(lens_cfg.init_refine),
     )
     ids = sorted(estimates)
     index_t = torch.tensor(ids, device=module.lens.raw_K.device)
@@ -111,7 +112,7 @@ def search_lens(module) -> Optional[dict]:
         K=torch.tensor([estimates[i].K for i in ids], device=index_t.device),
         focus_disparity=torch.tensor([estimates[i].focus_disparity for i in ids], device=index_t.device),
         # Table 6's "fixed" rows: a frozen parameter is fixed at this estimate (lens.fixed_at=estimate)
-        frozen_too=str(lens_cfg.get("fixed_at", "estimate")) == "estimate",
+        frozen_too=str(lens_cfg.fixed_at) == "estimate",
     )
     print(f"lens init: {len(ids)} training images searched; {summarise(estimates)} (working units)", flush=True)
     return {
@@ -127,7 +128,7 @@ def lens_from_truth(module) -> None:
     """lens.init=truth: every training image's true K and focus, in working units; frozen parameters are
     fixed at them too. DofnerfError without ground-truth lenses or in legacy units."""
     scene = module.datamodule.scene
-    if scene.lens_truth is None or module.cfg["method"]["units"] != "physical":
+    if scene.lens_truth is None or module.cfg.method.units != "physical":
         raise DofnerfError("lens.init=truth needs a scene with ground-truth lenses (lens_truth.json) and "
                            "method.units=physical")
     ids, K, focus = [], [], []
@@ -143,15 +144,15 @@ def lens_from_truth(module) -> None:
     print(f"lens init: ground truth of {len(ids)} training images (lens.init=truth)", flush=True)
 
 
-def initial_lens_values(lens_cfg: dict, units: str, ndc_near: float) -> tuple[float, float]:
+def initial_lens_values(lens_cfg: LensConfig, units: str, ndc_near: float) -> tuple[float, float]:
     """(K, focus disparity) the lens starts from: ``lens.init_K`` / ``lens.init_focus_disparity``, where
     null the released trainer's constant in the method's units (:func:`~dofnerf.dof.lens.released_constant_lens`).
     ``lens.fixed_at=released`` makes a frozen parameter keep that constant (the data-driven estimate then
     sets the learnable ones only)."""
     released_K, released_focus = released_constant_lens(units, ndc_near)
-    K = lens_cfg.get("init_K")
-    focus = lens_cfg.get("init_focus_disparity")
-    if str(lens_cfg.get("fixed_at", "estimate")) == "released":
-        K = released_K if not lens_cfg.get("learn_aperture", True) else K
-        focus = released_focus if not lens_cfg.get("learn_focus", True) else focus
+    K = lens_cfg.init_K
+    focus = lens_cfg.init_focus_disparity
+    if str(lens_cfg.fixed_at) == "released":
+        K = released_K if not lens_cfg.learn_aperture else K
+        focus = released_focus if not lens_cfg.learn_focus else focus
     return (released_K if K is None else float(K)), (released_focus if focus is None else float(focus))

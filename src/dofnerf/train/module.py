@@ -21,7 +21,7 @@ from omegaconf import OmegaConf
 from torch import Tensor
 
 from dofnerf.api import Backbone, RenderOutput, SceneInfo
-from dofnerf.config import instantiate
+from dofnerf.config import ModuleConfig, instantiate
 from dofnerf.dof.head import ScatterHead
 from dofnerf.dof.lens import LensParams
 from dofnerf.dof.schedule import JOINT, phase_at
@@ -40,7 +40,8 @@ class DofNerfModule(L.LightningModule):
     """Train a backbone, optionally with the DoF plug-in.
 
     Args:
-        cfg: the resolved run config (plain dict): keys backbone, method, lens, train, eval, watchdog, seed.
+        cfg: what the module reads of the run's config, one typed object
+            (:func:`dofnerf.config.schema.module_config` of a composed or saved config).
         scene_info: passed to the backbone's constructor.
         num_images: number of images (lens parameters are per image).
         identity: the run's ``{"config_hash", "config"}``, saved in checkpoints.
@@ -48,51 +49,46 @@ class DofNerfModule(L.LightningModule):
             :mod:`dofnerf.dof.estimate`); None: one group per image.
     """
 
-    def __init__(self, cfg: dict, scene_info: SceneInfo, num_images: int, *, identity: Optional[dict] = None,
-                 lens_group_of_image: Optional[list[int]] = None) -> None:
+    def __init__(self, cfg: ModuleConfig, scene_info: SceneInfo, num_images: int, *,
+                 identity: Optional[dict] = None, lens_group_of_image: Optional[list[int]] = None) -> None:
         super().__init__()
         self.cfg = cfg
         # {"config_hash", "config"} of the run (runs/folder.py): saved in every checkpoint, so that a
         # resume can tell a checkpoint of another configuration
         self.identity = identity
         self.scene_info = scene_info
-        backbone_cfg = cfg["backbone"]
-        node = OmegaConf.create(backbone_cfg) if isinstance(backbone_cfg, dict) else backbone_cfg
-        self.backbone: Backbone = instantiate(node, "backbone", scene_info=scene_info)
+        self.backbone: Backbone = instantiate(OmegaConf.create(cfg.backbone), "backbone", scene_info=scene_info)
         if not isinstance(self.backbone, Backbone):
-            raise DofnerfError(
-                f"backbone {cfg['backbone'].get('_target_')} is not a dofnerf.api.Backbone subclass"
-            )
-        method = cfg["method"]
-        self.use_dof = bool(method["dof"])
+            raise DofnerfError(f"backbone {cfg.backbone.get('_target_')} is not a dofnerf.api.Backbone subclass")
+        method = cfg.method
+        self.use_dof = bool(method.dof)
         self.lens: Optional[LensParams] = None
         self.head: Optional[ScatterHead] = None
         if self.use_dof:
-            lens_cfg = cfg["lens"]
-            init_K, init_focus = initial_lens_values(lens_cfg, method["units"], scene_info.ndc_near)
+            lens = cfg.lens
+            init_K, init_focus = initial_lens_values(lens, method.units, scene_info.ndc_near)
             self.lens = LensParams(
                 num_images,
                 init_K=init_K,
                 init_focus_disparity=init_focus,
-                learn_aperture=bool(lens_cfg["learn_aperture"]),
-                learn_focus=bool(lens_cfg["learn_focus"]),
-                k_factor=k_factor_for_units(method["units"]),
-                # runs saved before the key existed were trained with softplus (their raw_K is softplus's)
-                aperture_param=str(lens_cfg.get("aperture_param", "softplus")),
+                learn_aperture=bool(lens.learn_aperture),
+                learn_focus=bool(lens.learn_focus),
+                k_factor=k_factor_for_units(method.units),
+                aperture_param=str(lens.aperture_param),
                 group_of_image=lens_group_of_image,
-                focus_param=str(lens_cfg.get("focus_param", "softplus")),
+                focus_param=str(lens.focus_param),
             )
             self.head = ScatterHead(
-                gamma=float(method["gamma"]),
-                units=method["units"],
-                scatter_coarse=bool(method["scatter_coarse"]),
-                in_focus_radius_px=float(method["in_focus_radius_px"]),
+                gamma=float(method.gamma),
+                units=method.units,
+                scatter_coarse=bool(method.scatter_coarse),
+                in_focus_radius_px=float(method.in_focus_radius_px),
                 ndc_near=scene_info.ndc_near,
             )
         # persisted so that a resumed run does not redo the data-driven lens initialisation
         self.register_buffer("lens_initialised", torch.tensor(False))
         # train.ema_decay: averages of the backbone's parameters that every evaluation reads (train/ema.py)
-        ema_decay = cfg["train"].get("ema_decay")
+        ema_decay = cfg.train.ema_decay
         self.parameter_ema: Optional[ParameterEMA] = (
             ParameterEMA(self._averaged_parameters(), float(ema_decay)) if ema_decay is not None else None
         )
@@ -103,14 +99,14 @@ class DofNerfModule(L.LightningModule):
         self.in_focus_ray_steps = 0
         self.lens_init_report: Optional[dict] = None
         self._probe_inputs = None
-        self._probe_at = probe_steps(cfg["train"]["steps"], cfg["train"]["pretrain_steps"])
+        self._probe_at = probe_steps(cfg.train.steps, cfg.train.pretrain_steps)
 
     # ------------------------------------------------------------------------------------------------
     # optimiser: one param group per named group of the backbone, plus "lens" (train/optim.py)
     def configure_optimizers(self):
-        lens_lr = self.cfg["lens"]["lr"] if self.lens is not None else 0.0
-        lens_optimizer = str(self.cfg["lens"].get("optimizer", "adam")) if self.lens is not None else "adam"
-        return build_optimizer(self.backbone, self.lens, self.cfg["train"], lens_lr, lens_optimizer=lens_optimizer)
+        lens_lr = self.cfg.lens.lr if self.lens is not None else 0.0
+        lens_optimizer = str(self.cfg.lens.optimizer) if self.lens is not None else "adam"
+        return build_optimizer(self.backbone, self.lens, self.cfg.train, lens_lr, lens_optimizer=lens_optimizer)
 
     def _optimizer_list(self) -> list:
         """The step's optimisers (Lightning's wrappers): one, or the field's and the lens's."""
@@ -124,20 +120,20 @@ class DofNerfModule(L.LightningModule):
 
     def phase(self, step: Optional[int] = None) -> str:
         step = self.global_step if step is None else step
-        return phase_at(step, int(self.cfg["train"]["pretrain_steps"]), dof=self.use_dof)
+        return phase_at(step, int(self.cfg.train.pretrain_steps), dof=self.use_dof)
 
     def _record(self, name: str, value: float) -> None:
         self.timings.setdefault(name, []).append(value)
 
     def training_step(self, batch: Any, batch_idx: int) -> Tensor:
         step = int(self.global_step)
-        seed_step_rng(step_seed(self.cfg["seed"], step), self.device)
+        seed_step_rng(step_seed(self.cfg.seed, step), self.device)
         optimizers = self._optimizer_list()
         raw_optimizers = [o.optimizer if hasattr(o, "optimizer") else o for o in optimizers]
         phase = self.phase(step)
         if phase == JOINT and not bool(self.lens_initialised):
             self.initialise_lens()
-        lrs = set_learning_rates(raw_optimizers, step, self.cfg["train"], dof=self.use_dof)
+        lrs = set_learning_rates(raw_optimizers, step, self.cfg.train, dof=self.use_dof)
         if self.backbone.on_train_step(step) and self.parameter_ema is not None:
             # the backbone rewrote its parameters (an upsampling): the averages restart from them
             self.parameter_ema.reset(self._averaged_tensors())
@@ -153,9 +149,9 @@ class DofNerfModule(L.LightningModule):
         self.manual_backward(loss)
         sync(device)
         t3 = time.perf_counter()
-        if self.cfg.get("watchdog", {}).get("enabled", True):
+        if self.cfg.watchdog.enabled:
             check_step(self, step, loss, parts)
-        clip = self.cfg["train"].get("grad_clip")
+        clip = self.cfg.train.grad_clip
         if clip:
             torch.nn.utils.clip_grad_norm_(self.parameters(), float(clip))
         optimizers[0].step()
@@ -227,8 +223,8 @@ class DofNerfModule(L.LightningModule):
     # ------------------------------------------------------------------------------------------------
     def _loss(self, step: int, phase: str, device: torch.device) -> tuple[Tensor, dict[str, Tensor], float, str]:
         """The step's loss: (total, named parts, batch PSNR, timing label: pretrain | joint | joint_rays)."""
-        plan = plan_step(step, phase, self.datamodule, pretrain_steps=int(self.cfg["train"]["pretrain_steps"]),
-                         in_focus_patch_every=int(self.cfg["method"].get("in_focus_patch_every", 0)),
+        plan = plan_step(step, phase, self.datamodule, pretrain_steps=int(self.cfg.train.pretrain_steps),
+                         in_focus_patch_every=int(self.cfg.method.in_focus_patch_every) if self.use_dof else 0,
                          in_focus_for=self.in_focus_images_for_rays)
         batch, label = plan.batch, plan.label
         lens_part = None
@@ -281,11 +277,11 @@ class DofNerfModule(L.LightningModule):
         disparity range, is below ``method.in_focus_radius_px``; off with
         ``method.in_focus_images_as_rays=false``.
         """
-        method = self.cfg["method"]
-        if self.lens is None or not bool(method.get("in_focus_images_as_rays", False)):
+        method = self.cfg.method
+        if self.lens is None or not bool(method.in_focus_images_as_rays):
             return None
         train_ids = self.datamodule.scene.train_ids.to(torch.int64)  # CPU, as max_radius_px and the samplers
-        return in_focus_images(train_ids, self.max_radius_px(), image_index, float(method["in_focus_radius_px"]))
+        return in_focus_images(train_ids, self.max_radius_px(), image_index, float(method.in_focus_radius_px))
 
     def _lens_only_patch_loss(self, batch: dict, device: torch.device) -> Tensor:
         """MSE of an in-focus image's scattered patch with the field detached: a gradient for that

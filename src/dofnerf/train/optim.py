@@ -18,6 +18,7 @@ from typing import Any, Optional, Sequence
 import torch
 
 from dofnerf.api import Backbone
+from dofnerf.config.schema import TrainConfig
 from dofnerf.dof.lazy_adam import LazyAdam
 from dofnerf.dof.lens import LensParams
 from dofnerf.dof.schedule import field_base_lr, lr_at
@@ -29,14 +30,14 @@ FRAMEWORK_ADAM: dict[str, Any] = {"betas": (0.9, 0.999), "eps": 1e-8}
 LENS_GROUP = "lens"
 
 
-def backbone_adam_settings(backbone: Backbone, train) -> dict[str, Any]:
+def backbone_adam_settings(backbone: Backbone, train: TrainConfig) -> dict[str, Any]:
     """Adam betas and eps of the backbone's groups: ``train.adam_betas`` / ``train.adam_eps`` where set,
     else the backbone's ``adam_defaults()``, else :data:`FRAMEWORK_ADAM`."""
     settings = {**FRAMEWORK_ADAM, **(getattr(backbone, "adam_defaults", dict)() or {})}
-    if train.get("adam_betas") is not None:
-        settings["betas"] = train["adam_betas"]
-    if train.get("adam_eps") is not None:
-        settings["eps"] = float(train["adam_eps"])
+    if train.adam_betas is not None:
+        settings["betas"] = train.adam_betas
+    if train.adam_eps is not None:
+        settings["eps"] = float(train.adam_eps)
     settings["betas"] = tuple(float(b) for b in settings["betas"])
     return settings
 
@@ -49,16 +50,16 @@ def fused_adam_supported(groups: list[dict]) -> bool:
     return bool(params) and all(p.device.type in ("cpu", "cuda") and p.is_floating_point() for p in params)
 
 
-def param_groups(backbone: Backbone, lens: Optional[LensParams], train, lens_lr: float) -> list[dict]:
+def param_groups(backbone: Backbone, lens: Optional[LensParams], train: TrainConfig, lens_lr: float) -> list[dict]:
     """Adam param groups (``params``, ``name``, ``base_lr``, ``lr`` and, for backbone groups, ``betas`` /
     ``eps``) by the rules of the module docstring; groups without a trainable parameter are left out."""
     default_lrs = getattr(backbone, "default_lrs", lambda: {})() or {}
-    group_lr = dict(train.get("group_lr") or {})
+    group_lr = dict(train.group_lr)
     groups = []
     for name, params in backbone.param_groups().items():
         params = [p for p in params if p.requires_grad]
         if params:
-            lr = float(group_lr.get(name, default_lrs.get(name, train["lr"])))
+            lr = float(group_lr.get(name, default_lrs.get(name, train.lr)))
             groups.append({"params": params, "name": name, "base_lr": lr})
     if lens is not None:
         lens_params = lens.param_groups()[LENS_GROUP]
@@ -72,11 +73,12 @@ def param_groups(backbone: Backbone, lens: Optional[LensParams], train, lens_lr:
     return groups
 
 
-def build_optimizer(backbone: Backbone, lens: Optional[LensParams], train, lens_lr: float, *,
-                    lens_optimizer: str = "adam") -> torch.optim.Optimizer | list[torch.optim.Optimizer]:
+def build_optimizer(backbone: Backbone, lens: Optional[LensParams], train: TrainConfig, lens_lr: float, *,
+                    lens_optimizer: str) -> torch.optim.Optimizer | list[torch.optim.Optimizer]:
     """Adam over :func:`param_groups` (fused where :func:`fused_adam_supported`). ``lens_optimizer=
-    "lazy_adam"`` gives the lens group its own :class:`~dofnerf.dof.lazy_adam.LazyAdam` (each image's
-    entries move only on the steps that draw it): then a list ``[field Adam, lens LazyAdam]``."""
+    "lazy_adam"`` (``lens.optimizer``) gives the lens group its own :class:`~dofnerf.dof.lazy_adam.LazyAdam`
+    (each image's entries move only on the steps that draw it): then a list ``[field Adam, lens LazyAdam]``;
+    ``"adam"``: one Adam over all groups."""
     groups = param_groups(backbone, lens, train, lens_lr)
     lens_groups = [g for g in groups if g["name"] == LENS_GROUP]
     if lens_groups and lens_optimizer == "lazy_adam":
@@ -86,7 +88,7 @@ def build_optimizer(backbone: Backbone, lens: Optional[LensParams], train, lens_
     return torch.optim.Adam(groups, fused=fused_adam_supported(groups), **FRAMEWORK_ADAM)
 
 
-def set_learning_rates(optimizers: Sequence[torch.optim.Optimizer], step: int, train, *,
+def set_learning_rates(optimizers: Sequence[torch.optim.Optimizer], step: int, train: TrainConfig, *,
                        dof: bool) -> dict[str, float]:
     """Set every group's rate for global ``step``; returns ``{group name: lr}``.
 
@@ -94,9 +96,8 @@ def set_learning_rates(optimizers: Sequence[torch.optim.Optimizer], step: int, t
     the joint phase when set) and decayed by :func:`dofnerf.dof.schedule.lr_at`; the lens group: its
     constant ``base_lr``.
     """
-    pre = int(train["pretrain_steps"])
-    field_scale = field_base_lr(step, pre, lr=train["lr"], joint_lr=train.get("joint_lr"), dof=dof) / float(
-        train["lr"])
+    pre = int(train.pretrain_steps)
+    field_scale = field_base_lr(step, pre, lr=train.lr, joint_lr=train.joint_lr, dof=dof) / float(train.lr)
     lrs = {}
     for g in (g for optimizer in optimizers for g in optimizer.param_groups):
         if g["name"] == LENS_GROUP:
@@ -105,8 +106,8 @@ def set_learning_rates(optimizers: Sequence[torch.optim.Optimizer], step: int, t
             g["lr"] = lr_at(
                 step,
                 base_lr=g["base_lr"] * field_scale,
-                decay_steps=int(train["lr_decay_steps"]),
-                decay_factor=float(train["lr_decay_factor"]),
+                decay_steps=int(train.lr_decay_steps),
+                decay_factor=float(train.lr_decay_factor),
             )
         lrs[g["name"]] = g["lr"]
     return lrs

@@ -45,8 +45,9 @@ from dofnerf.api import RenderOutput
 from dofnerf.backbones.nerf.model import NeRFBackbone
 from dofnerf.errors import ConfigError
 from dofnerf.ops.volume import sample_deltas
+from dofnerf_dsnerf.config import DSNERF_DEFAULTS
 
-DEPTH_LAMBDA = 0.1
+DEPTH_LAMBDA = DSNERF_DEFAULTS.depth_lambda
 """DS-NeRF's ``depth_lambda`` (LLFF configs of the released code)."""
 
 LOG_WEIGHT_EPS = 1e-10
@@ -144,9 +145,9 @@ class DSNeRFBackbone(NeRFBackbone):
         self,
         *args: Any,
         depth_lambda: float = DEPTH_LAMBDA,
-        coarse_lambda: Optional[float] = None,
-        sigma: float = 0.02,
-        max_depth_rays: Optional[int] = None,
+        coarse_lambda: Optional[float] = DSNERF_DEFAULTS.coarse_lambda,
+        sigma: float = DSNERF_DEFAULTS.sigma,
+        max_depth_rays: Optional[int] = DSNERF_DEFAULTS.max_depth_rays,
         **nerf_kwargs: Any,
     ):
         super().__init__(*args, **nerf_kwargs)

@@ -33,6 +33,7 @@ import torch
 from torch import Tensor, nn
 
 from dofnerf.api import Backbone, Rays, RenderOutput, SceneInfo
+from dofnerf.backbones.nerf.config import NERF_DEFAULTS
 from dofnerf.errors import ConfigError
 from dofnerf.ops.encoding import encoding_dim, positional_encoding
 from dofnerf.ops.sampling import midpoints, sample_pdf, stratified_t
@@ -126,19 +127,19 @@ class NeRFBackbone(Backbone):
     def __init__(
         self,
         scene_info: SceneInfo,
-        depth: int = 8,
-        width: int = 256,
-        skip: int = 4,
-        xyz_freqs: int = 10,
-        dir_freqs: int = 4,
-        n_coarse: int = 64,
-        n_fine: int = 64,
-        density_activation: str = "relu",
-        raw_noise_std: float = 1.0,
-        use_viewdirs: bool = True,
-        lindisp: bool = False,
-        perturb: bool = True,
-        chunk: int = 32768,
+        depth: int = NERF_DEFAULTS.depth,
+        width: int = NERF_DEFAULTS.width,
+        skip: int = NERF_DEFAULTS.skip,
+        xyz_freqs: int = NERF_DEFAULTS.xyz_freqs,
+        dir_freqs: int = NERF_DEFAULTS.dir_freqs,
+        n_coarse: int = NERF_DEFAULTS.n_coarse,
+        n_fine: int = NERF_DEFAULTS.n_fine,
+        density_activation: str = NERF_DEFAULTS.density_activation,
+        raw_noise_std: float = NERF_DEFAULTS.raw_noise_std,
+        use_viewdirs: bool = NERF_DEFAULTS.use_viewdirs,
+        lindisp: bool = NERF_DEFAULTS.lindisp,
+        perturb: bool = NERF_DEFAULTS.perturb,
+        chunk: int = NERF_DEFAULTS.chunk,
     ):
         super().__init__()
         _check_config(

@@ -5,6 +5,11 @@
 # (disparity (1 / t_ndc) / 5), one K per image, and every joint step on a patch (also for an image whose
 # lens does not blur, and no in-focus scatter skip). Table 6's lens rows combine with it
 # (lens=aperture_only etc.); a frozen parameter then keeps the released constant.
+# Keys, types and defaults: dofnerf.config.schema.DofMethodConfig (method) and LensConfig (lens).
+defaults:
+  - /method/base_dof@method
+  - _self_
+
 method:
   name: dof_paper
   dof: true

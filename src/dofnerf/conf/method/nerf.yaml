@@ -1,3 +1,5 @@
 # The baseline: the backbone alone, trained on random rays for all steps (no scatter, no lens).
-name: nerf
-dof: false
+# Keys, types and defaults: dofnerf.config.schema.NerfMethodConfig.
+defaults:
+  - base_nerf
+  - _self_

@@ -13,10 +13,7 @@ eval:
 checkpoint:
   every_steps: 4
 data:
-  width: 32
-  height: 24
-  num_views: 8
-  holdout: 4
+  holdout: 4  # the scene size of a built-in scene: data_profile/builtin_smoke.yaml
 trainer:
   log_every_n_steps: 1
 lens:

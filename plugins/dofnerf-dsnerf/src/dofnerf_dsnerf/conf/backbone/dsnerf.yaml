@@ -1,10 +1,7 @@
-# DS-NeRF (Deng et al. CVPR 2022): the NeRF backbone (backbone/nerf.yaml, inherited) plus the
-# ray-termination (KL) depth loss on sparse points. Needs data.sparse_points=colmap|groundtruth.
+# DS-NeRF (Deng et al. CVPR 2022): the NeRF backbone plus the ray-termination (KL) depth loss on sparse
+# points. Needs data.sparse_points=colmap|groundtruth. Keys, types and defaults:
+# dofnerf_dsnerf.config.DSNeRFConfig (NeRF's keys and the depth loss's; the constructor's defaults).
 defaults:
-  - nerf
+  - base_dsnerf
   - _self_
 _target_: dofnerf_dsnerf.model.DSNeRFBackbone
-depth_lambda: 0.1      # DS-NeRF's depth_lambda (released LLFF configs)
-coarse_lambda: null    # the same loss on the coarse weights; null = depth_lambda, 0 = fine only
-sigma: 0.02            # Gaussian width at the mean reprojection error, ray-parameter units (NDC t)
-max_depth_rays: null   # at most this many sparse-depth rays per step; null = all the data layer gives
