@@ -594,6 +594,7 @@ def test_grid_passes_the_backbone_contract(sampler):
     assert report["train_dof"]["after"] < report["train_dof"]["before"]
 
 
+@pytest.mark.slow
 def test_grid_trains_through_both_phases_with_the_dof_plug_in(tmp_path):
 
     metrics = train_run(compose(smoke_overrides(tmp_path, "backbone=grid")))

@@ -26,6 +26,7 @@ def test_fitcheck_scene_is_consistent(tmp_path):
     assert math.isfinite(psnr(scene.rgb, scene.rgb * 0.5))
 
 
+@pytest.mark.slow
 def test_fitcheck_fits_a_built_in_scene_and_scores_every_test_view():
     scene = fitcheck.builtin_scene("cards", overrides=["profile=smoke"])  # the smoke size: 32 x 24, 8 views
     assert scene.height == 24 and scene.width == 32 and scene.num_views == 8
@@ -38,6 +39,7 @@ def test_fitcheck_fits_a_built_in_scene_and_scores_every_test_view():
     assert fitcheck._value("field") == "field" and fitcheck._value("[33, 65]") == [33, 65]
 
 
+@pytest.mark.slow
 def test_fitcheck_round_robin_variants_train_as_they_would_alone(tmp_path):
     """fit_variants steps several models in turn; each must get the batches and random draws of a plain
     fit of it (own generator, own global RNG state), so only the timing differs."""

@@ -108,6 +108,7 @@ def _cells(suite: str, table: int, extra=()):
     return cfg, expand_sweep(params, task)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("table", sorted(PAPER_CELLS))
 def test_paper_sweep_cells(table):
     _skip_without_dsnerf(f"tab{table}")

@@ -90,6 +90,7 @@ def rendered(tmp_path_factory) -> tuple[Path, np.ndarray]:
     return folder, poses
 
 
+@pytest.mark.slow
 def test_colmap_recovers_cameras_up_to_similarity(rendered, tmp_path, capsys):
     folder, truth = rendered
     start = time.perf_counter()
@@ -151,6 +152,7 @@ def test_colmap_cli_on_triplet_uses_f11_and_loads(rendered, tmp_path, monkeypatc
     assert scene.sparse_points is not None and scene.num_images == 9
 
 
+@pytest.mark.slow
 def test_colmap_too_few_images(tmp_path, capsys):
     (tmp_path / "two").mkdir()
     for i in range(2):
@@ -162,6 +164,7 @@ def test_colmap_too_few_images(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("dofnerf-colmap: error:")
 
 
+@pytest.mark.slow
 def test_colmap_no_model_on_featureless_images(tmp_path):
     (tmp_path / "flat").mkdir()
     for i in range(4):
@@ -171,6 +174,7 @@ def test_colmap_no_model_on_featureless_images(tmp_path):
     assert not (tmp_path / "out" / "poses_bounds.npy").exists()
 
 
+@pytest.mark.slow
 def test_colmap_unreadable_image(tmp_path):
     (tmp_path / "bad").mkdir()
     for i in range(3):
@@ -180,6 +184,7 @@ def test_colmap_unreadable_image(tmp_path):
         run_colmap(tmp_path / "bad", tmp_path / "out", progress=None)
 
 
+@pytest.mark.slow
 def test_colmap_missing_folder_and_bad_args(tmp_path):
     with pytest.raises(DataError, match="folder not found"):
         run_colmap(tmp_path / "nope", tmp_path / "out", progress=None)

@@ -391,6 +391,7 @@ def test_synthetic_bad_parameters(tmp_path):
 # ------------------------------------------------------------------------------------------- CLI
 
 
+@pytest.mark.slow
 def test_cli_user_error_is_one_line_exit_2(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "dofnerf.cli.scene", "name=nope", f"out={tmp_path / 'x'}"],
                           capture_output=True, text=True, cwd=tmp_path, timeout=120)
@@ -399,6 +400,7 @@ def test_cli_user_error_is_one_line_exit_2(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no outputs/, no .log
 
 
+@pytest.mark.slow
 def test_cli_lists_and_writes(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "dofnerf.cli.scene", "list=true"], capture_output=True, text=True,
                           cwd=tmp_path, timeout=120)

@@ -172,6 +172,7 @@ def test_colmap_choice_uses_the_folder_file_and_none_strips_it(tmp_path):
     assert load_scene_from_config({**data, "sparse_points": None}).sparse_points is None
 
 
+@pytest.mark.slow
 def test_missing_depth_folder_and_cli(tmp_path, capsys):
     folder = write_plane_scene(tmp_path / "nodepth", num_views=4, depth=False)
     with pytest.raises(DataError, match="depth: folder not found"):

@@ -79,6 +79,7 @@ def test_image_scores_mse_and_patch_log():
     assert relative_gain_of(float(mse[1, 0]), 1, "mse") == pytest.approx(1 / 6)
 
 
+@pytest.mark.slow
 def test_a_shared_aperture_is_recovered_with_each_images_focus():
     """Foreground-focused images blurred over most of the patch and background-focused ones with a
     small blurred region share one K: the group recovers it, and every image's focus."""
@@ -111,6 +112,7 @@ def _averaged_field_image(generator, *, K: float, focus: float, near_fraction: f
     return ImageEvidence(sharp=0.5 * (fg + bg), disparity=disparity, observed=observed)
 
 
+@pytest.mark.slow
 def test_per_image_search_misjudges_a_small_blurred_region_that_the_group_gets_right():
     """The failure the groups fix: with a field that averages the two captures, a background-focused
     image whose blurred foreground is a sliver of the patches is explained almost as well unblurred, so
@@ -127,6 +129,7 @@ def test_per_image_search_misjudges_a_small_blurred_region_that_the_group_gets_r
     assert abs(grouped[2].focus_disparity - 0.1) < 0.04
 
 
+@pytest.mark.slow
 def test_a_sharp_group_seen_by_a_noisy_field_is_in_focus():
     """All-in-focus images and a field with noise: the best blur only smooths the noise (under a pixel),
     so the group is in focus (K = 0) and no image is given a blur."""

@@ -69,6 +69,7 @@ def test_smoke_run_through_both_phases_writes_metrics(tmp_path):
     assert again["wall_seconds"] == metrics["wall_seconds"]
 
 
+@pytest.mark.slow
 def test_resume_across_phase_boundary_is_exact(tmp_path):
     full, full_dir = _train(tmp_path / "full")
     stopped, part_dir = _train(tmp_path / "part", "train.stop_at_step=4")
@@ -85,6 +86,7 @@ def test_resume_across_phase_boundary_is_exact(tmp_path):
 
 
 @pytest.mark.parametrize("row,frozen,learned", [("aperture_only", "raw_focus", "raw_K"), ("focus_only", "raw_K", "raw_focus")])
+@pytest.mark.slow
 def test_frozen_lens_parameter_is_fixed_at_the_data_estimate(tmp_path, row, frozen, learned):
     """Table 6's "fixed" rows: the frozen parameter takes the data-driven estimate at the start of the
     joint phase (lens.fixed_at=estimate) and keeps it; it is not in the optimiser."""
@@ -116,6 +118,7 @@ def test_frozen_lens_parameter_is_fixed_at_the_data_estimate(tmp_path, row, froz
     assert metrics["identity"][key] is False
 
 
+@pytest.mark.slow
 def test_released_constant_fixes_a_frozen_parameter_in_physical_units(tmp_path):
     """lens.fixed_at=released: the frozen focus keeps the released trainer's constant (raw 0.5 in its
     legacy units), converted into physical units, whatever the data-driven estimate says."""
@@ -126,12 +129,14 @@ def test_released_constant_fixes_a_frozen_parameter_in_physical_units(tmp_path):
     torch.testing.assert_close(focus, torch.full_like(focus, released_constant_lens("physical")[1]), rtol=1e-5, atol=0)
 
 
+@pytest.mark.slow
 def test_baseline_method_has_no_lens(tmp_path):
     metrics, _ = _train(tmp_path, "method=nerf")
     assert metrics["lens"] is None and metrics["identity"]["method"] == "nerf"
     assert "joint_step_ms" not in metrics["timing_ms"]
 
 
+@pytest.mark.slow
 def test_in_focus_images_train_on_rays_in_the_joint_phase(tmp_path):
     """All-in-focus inputs whose lens init finds K = 0: every joint step trains the field on random rays
     of the in-focus images (the batches NeRF gets at those steps), and every in_focus_patch_every-th
@@ -154,6 +159,7 @@ def test_in_focus_images_train_on_rays_in_the_joint_phase(tmp_path):
     assert blurred["lens"]["summary"]["in_focus_ray_steps"] == 0  # defocused images keep their patches
 
 
+@pytest.mark.slow
 def test_lens_init_sub_pixel_blur_counts_as_in_focus(tmp_path):
     """lens.init_in_focus_max_radius_px: a best blur whose largest radius is under the threshold is
     noise smoothing, K = 0 (here a threshold no blur reaches: every image in focus; 0: rule off)."""
@@ -166,6 +172,7 @@ def test_lens_init_sub_pixel_blur_counts_as_in_focus(tmp_path):
     assert off["lens"]["summary"]["in_focus_ray_steps"] == 0
 
 
+@pytest.mark.slow
 def test_all_in_focus_dof_trains_the_field_exactly_as_nerf(tmp_path):
     """Table 5's property by construction: when every training image is found in focus, DoF-NeRF's
     field gets NeRF's batches and updates (same seed), so the two fields end bit-identical."""
@@ -180,6 +187,7 @@ def test_all_in_focus_dof_trains_the_field_exactly_as_nerf(tmp_path):
         assert torch.equal(nerf[key], dof[key]), key
 
 
+@pytest.mark.slow
 def test_legacy_units_run(tmp_path):
     metrics, _ = _train(tmp_path, "method.units=legacy")
     assert metrics["status"] == "finished"
@@ -192,6 +200,7 @@ def _cli(*args: str, cwd: Path, env_extra: dict | None = None) -> subprocess.Com
     return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=600)
 
 
+@pytest.mark.slow
 def test_cli_train_eval_render(tmp_path):
     proc = _cli("dofnerf.cli.train", *smoke_overrides(tmp_path), "hydra/job_logging=disabled", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -223,6 +232,7 @@ def test_cli_train_eval_render(tmp_path):
     assert proc.returncode == 2 and "blades=2" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_bad_config_values_stop_before_work(tmp_path):
     for override, key in [
         ("train.lr=-1", "train.lr"),
@@ -236,6 +246,7 @@ def test_bad_config_values_stop_before_work(tmp_path):
     assert not list(tmp_path.rglob("metrics.json"))
 
 
+@pytest.mark.slow
 def test_main_job_prints_the_comparison_table(tmp_path, capfd, monkeypatch):
     """`make run`'s job, at smoke size: both methods train (each its own dofnerf-train process) and the
     table names both with their renders; the printed PSNRs and gain are those of the runs' metrics.json."""
@@ -289,9 +300,10 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
         cfg = compose(smoke_overrides(tmp_path, *overrides))
         scene = load_scene_from_config(cfg.data)
         module = DofNerfModule(module_config(cfg), scene_info_for(scene), scene.num_images)
-        opt = module.configure_optimizers()
-        assert opt.defaults["fused"]
-        return {g["name"]: (tuple(g["betas"]), g["eps"]) for g in opt.param_groups}
+        built = module.configure_optimizers()
+        optimizers = built if isinstance(built, list) else [built]  # lens.optimizer=lazy_adam: [field, lens]
+        assert optimizers[0].defaults["fused"]
+        return {g["name"]: (tuple(g["betas"]), g["eps"]) for o in optimizers for g in o.param_groups}
 
     nerf = groups()
     assert set(nerf.values()) == {(FRAMEWORK_ADAM["betas"], FRAMEWORK_ADAM["eps"])}
@@ -303,6 +315,7 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
     assert custom["lens"] == grid["lens"]
 
 
+@pytest.mark.slow
 def test_grid_run_evaluates_and_saves_the_averages(tmp_path):
     """A grid smoke run with train.ema_decay: the checkpoint keeps raw parameters and their averages, a
     loaded run evaluates the averages, and they are what the run's final PSNR was measured on; the
@@ -331,6 +344,7 @@ def test_grid_run_evaluates_and_saves_the_averages(tmp_path):
     assert raw_result["psnr"] != pytest.approx(result["psnr"], abs=1e-6)
 
 
+@pytest.mark.slow
 def test_resume_with_parameter_averages_is_exact(tmp_path):
     """train.ema_decay: the averages are checkpoint state, so a resumed run continues them exactly."""
     extra = ("backbone=grid", "method=nerf", "train.ema_decay=0.9")

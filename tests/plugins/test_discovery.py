@@ -55,6 +55,7 @@ def test_discovery_lists_bundled_plugins(name):
     assert (info.distribution, info.version, info.config_package) == (distribution, md.version(distribution), package)
 
 
+@pytest.mark.slow
 def test_discovery_imports_no_plugin_code():
     code = (
         "import sys; from dofnerf.plugins import discover_plugins, config_search_path; "
@@ -66,6 +67,7 @@ def test_discovery_imports_no_plugin_code():
     assert out.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_cli_lists_plugins_with_import_check():
     need("dofnerf-dsnerf")
     need("dofnerf-example")
@@ -123,6 +125,7 @@ def test_cli_reports_broken_plugin(broken_plugin, capsys, isolated):
     assert rows["nerf"]["ok"] is True
 
 
+@pytest.mark.slow
 def test_broken_installed_plugin_subprocess(tmp_path):
     """A really installed (dist-info on the path) broken plugin: listed as broken, harmless unless selected."""
     from dofnerf.testing.scene import write_plane_scene
@@ -146,6 +149,7 @@ def test_broken_installed_plugin_subprocess(tmp_path):
     assert "error: cannot build 'backbone'" in out.stderr and BROKEN_MESSAGE in out.stderr
 
 
+@pytest.mark.slow
 def test_unknown_backbone_lists_installed_ones(tmp_path):
     out = run([str(BIN / "dofnerf-train"), "backbone=foo", "profile=smoke", f"output_root={tmp_path}"])
     text = out.stdout + out.stderr

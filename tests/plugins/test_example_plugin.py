@@ -28,6 +28,7 @@ def test_composes_with_its_profile_and_passes_the_contract():
     assert report["param_groups"] == {"field": 6, "background": 1}
 
 
+@pytest.mark.slow
 def test_trains_through_the_cli(tmp_path):
     from dofnerf.testing.scene import write_plane_scene
 

@@ -60,6 +60,7 @@ UNKNOWN_OPTIONS = [
 
 
 @pytest.mark.parametrize("override,code,valid", UNKNOWN_OPTIONS, ids=[o for o, _, _ in UNKNOWN_OPTIONS])
+@pytest.mark.slow
 def test_unknown_option_lists_the_valid_ones(tmp_path, override, code, valid):
     proc = _cli(tmp_path / "runs", override)
     text = proc.stdout + proc.stderr
@@ -90,13 +91,21 @@ INVALID_NUMBERS = [
     ("train.adam_betas=[0.9,1.5]", "train.adam_betas"),
     ("train.adam_betas=[0.9]", "train.adam_betas"),
     ("train.adam_eps=-1e-8", "train.adam_eps"),
+    # a value of the wrong type: refused by the typed schema at composition
+    ("train.lr=abc", "train.lr"),
+    ("train.steps=1.5", "train.steps"),
+    ("lens.init_patches=many", "lens.init_patches"),
+    ("method.in_focus_images_as_rays=maybe", "method.in_focus_images_as_rays"),
+    ("backbone.width=wide", "backbone.width"),
 ]
 #: The subset also run through the real CLI (one per place the check lives: config validation, the
-#: scene-size check after loading, the backbone's own constructor check, the DoF method's keys).
-CLI_INVALID = {"train.lr=-0.001", "train.patch_size=1000", "backbone.n_coarse=0", "lens.lr=-1"}
+#: scene-size check after loading, the backbone's own constructor check, the DoF method's keys, the
+#: typed schema at composition).
+CLI_INVALID = {"train.lr=-0.001", "train.patch_size=1000", "backbone.n_coarse=0", "lens.lr=-1", "train.lr=abc"}
 
 
 @pytest.mark.parametrize("override,key", INVALID_NUMBERS, ids=[o for o, _ in INVALID_NUMBERS])
+@pytest.mark.slow
 def test_invalid_number_stops_before_any_work_in_process(tmp_path, override, key):
     # a value of the wrong type (train.lr=true) stops at composition, one of the right type that cannot
     # work (train.lr=-0.001) at validation: either way a one-line ConfigError naming the key
@@ -109,6 +118,7 @@ def test_invalid_number_stops_before_any_work_in_process(tmp_path, override, key
 
 @pytest.mark.parametrize("override,key", [c for c in INVALID_NUMBERS if c[0] in CLI_INVALID],
                          ids=[o for o, _ in INVALID_NUMBERS if o in CLI_INVALID])
+@pytest.mark.slow
 def test_invalid_number_cli_exits_2_naming_the_key(tmp_path, override, key):
     proc = _cli(tmp_path / "runs", override)
     assert proc.returncode == USER_ERROR_EXIT_CODE, (proc.stdout + proc.stderr)[-2000:]

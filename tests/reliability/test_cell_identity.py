@@ -54,6 +54,7 @@ def test_config_differences_list_changed_added_and_removed_keys():
     assert diffs == [("a.c", 2, 5), ("d", 3, "<absent>"), ("e", "<absent>", 4)]
 
 
+@pytest.mark.slow
 def test_a_folder_of_another_configuration_is_refused_then_overwritten_with_force(tmp_path):
     first = train_run(_cfg(tmp_path, "run_name=fixed", "train.lr=1e-3"))
     folder = tmp_path / "runs" / "fixed"
@@ -73,6 +74,7 @@ def test_a_folder_of_another_configuration_is_refused_then_overwritten_with_forc
     assert again["wall_seconds"] == forced["wall_seconds"]
 
 
+@pytest.mark.slow
 def test_a_checkpoint_of_another_configuration_is_never_resumed(tmp_path):
     stopped = train_run(_cfg(tmp_path, "train.stop_at_step=4"))
     assert stopped["status"] == "stopped"

@@ -41,6 +41,7 @@ def _poison_nerf_training_forward(monkeypatch, from_call: int, poison) -> None:
     monkeypatch.setattr(NeRFBackbone, "forward", poisoned)
 
 
+@pytest.mark.slow
 def test_watchdog_stops_on_first_nonfinite_loss(tmp_path, monkeypatch):
     _poison_nerf_training_forward(monkeypatch, 3, lambda rgb: rgb * float("nan"))
     cfg = compose(smoke_overrides(tmp_path))
@@ -65,6 +66,7 @@ def test_first_nonfinite_names_the_tensor_and_ignores_an_overflowing_sum():
     assert first_nonfinite([("big", huge), finite]) is None
 
 
+@pytest.mark.slow
 def test_watchdog_stops_on_first_nonfinite_gradient(tmp_path, monkeypatch):
     # a finite forward with a NaN gradient: sqrt(|x - x|) * 0 at 0 has derivative 0 * inf = nan
     _poison_nerf_training_forward(monkeypatch, 2, lambda rgb: rgb + (rgb - rgb.detach()).abs().sqrt() * 0.0)
@@ -160,6 +162,7 @@ def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
           f"{ref_metrics['metrics']['psnr']!r} (difference {metrics['metrics']['psnr'] - ref_metrics['metrics']['psnr']:.3g})")
 
 
+@pytest.mark.slow
 def test_corrupt_checkpoint_gets_a_clear_message(tmp_path):
     cfg = compose(smoke_overrides(tmp_path))
     run_dir = Path(str(cfg.hydra.run.dir))
@@ -173,6 +176,7 @@ def test_corrupt_checkpoint_gets_a_clear_message(tmp_path):
     assert "last.ckpt" in proc.stderr and "corrupt" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_atomic_write_survives_a_kill_mid_write(tmp_path):
     target = tmp_path / "metrics.json"
     atomic_write_bytes(target, b'{"old": true}')

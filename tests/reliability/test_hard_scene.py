@@ -24,6 +24,9 @@ from dofnerf.runs.run import train_run
 
 from tests.integration.conftest import smoke_overrides
 
+# every test here trains a run (seconds each): the slow tier
+pytestmark = pytest.mark.slow
+
 VARIANTS = {
     "default": [],
     "gamma4-legacy": ["method.gamma=4", "method.units=legacy"],

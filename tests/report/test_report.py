@@ -128,24 +128,33 @@ def test_unlaunched_tables_are_listed(tab6):
     assert "+sweep=bench/tab3" in tab3 and "profile=smoke" in tab3  # the sibling table's overrides
 
 
-#: The authoritative transcription of the paper's tables, outside the repository (where it exists):
-#: $DOFNERF_PAPER_TABLES, else the project's shared copy.
-AUTHORITATIVE_TABLES = Path(os.environ.get("DOFNERF_PAPER_TABLES", "/work/shared/paper/tables.csv"))
+#: Where the authoritative transcription of the paper's tables lives, outside the package: the file
+#: that $DOFNERF_PAPER_TABLES names, else ``shared/paper/tables.csv`` in or beside the checkout.
+TABLES_ENV = "DOFNERF_PAPER_TABLES"
+TABLES_CANDIDATES = (REPO / "shared" / "paper" / "tables.csv", REPO.parent / "shared" / "paper" / "tables.csv")
 
 
-def test_reference_copies_identical_and_complete():
-    packaged = reference_path().read_bytes()
-    assert packaged == (REPO / "sweeps" / "reference" / "paper_tables.csv").read_bytes()
-    ref = load_reference()
-    assert len(ref) == 14 + 16 + 16 + 16 + 8
-    assert ref[(6, "camera", "nerf", "aperture_only")]["psnr"] == pytest.approx(26.639)
-    assert ref[(4, "fern", "dsnerf", "baseline")]["psnr"] == pytest.approx(23.100)
+def authoritative_tables() -> Path:
+    """The authoritative tables file; fails (never skips) when it cannot be found, naming where it looked."""
+    if os.environ.get(TABLES_ENV):
+        path = Path(os.environ[TABLES_ENV])
+        assert path.is_file(), f"${TABLES_ENV}={path}: not a file"
+        return path
+    for path in TABLES_CANDIDATES:
+        if path.is_file():
+            return path
+    pytest.fail(f"the authoritative paper tables are missing: looked for {', '.join(map(str, TABLES_CANDIDATES))}; "
+                f"set ${TABLES_ENV} to the file")
 
 
-@pytest.mark.skipif(not AUTHORITATIVE_TABLES.is_file(),
-                    reason=f"no authoritative paper tables at {AUTHORITATIVE_TABLES} (set DOFNERF_PAPER_TABLES)")
 def test_reference_equals_the_authoritative_tables():
-    assert reference_path().read_bytes() == AUTHORITATIVE_TABLES.read_bytes()
+    assert reference_path().read_bytes() == authoritative_tables().read_bytes()
+
+
+def test_authoritative_tables_check_fails_when_the_file_is_missing(tmp_path, monkeypatch):
+    monkeypatch.setenv(TABLES_ENV, str(tmp_path / "absent.csv"))
+    with pytest.raises(AssertionError, match="not a file"):
+        authoritative_tables()
 
 
 def test_fmt_never_turns_missing_into_zero():

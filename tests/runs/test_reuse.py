@@ -3,6 +3,7 @@ hash equals the new run's (what the built-in bench sweeps set)."""
 
 from __future__ import annotations
 
+import pytest
 import json
 
 from omegaconf import OmegaConf
@@ -34,6 +35,7 @@ def test_hash_ignores_sweep_bookkeeping_but_not_training_keys(tmp_path):
     assert config_hash(plain) != config_hash(_cfg(tmp_path, "train.lr=1e-3"))
 
 
+@pytest.mark.slow
 def test_reuse_copies_the_twin_instead_of_training(tmp_path):
     root = tmp_path / "runs" / "sweeps"
     cfg = _cfg(tmp_path, f"reuse_from={root}")

@@ -41,11 +41,13 @@ def _check_run(out, tmp_path):
     assert len(depth) >= 6 and all(math.isfinite(v) and v > 0 for v in depth + coarse), (depth, coarse)
 
 
+@pytest.mark.slow
 def test_smoke_train_on_a_folder_scene(scene, tmp_path):
     out = train(["data.kind=path", f"data.root={scene}", "data.sparse_points=groundtruth"], tmp_path)
     _check_run(out, tmp_path)
 
 
+@pytest.mark.slow
 def test_smoke_train_on_the_builtin_scene(tmp_path):
     _check_run(train(["data.sparse_points=groundtruth"], tmp_path, timeout=300), tmp_path)
 

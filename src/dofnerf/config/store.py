@@ -1,12 +1,13 @@
 """Registration of the schemas in Hydra's ConfigStore (idempotent; done on import of dofnerf.config).
 
 The YAML files name them in their defaults lists: ``conf/train.yaml`` extends ``base_train``; each
-option of a group extends its group's schema (``data/builtin.yaml``: ``base_builtin``, the folder
-options ``base_folder``; ``method/dof.yaml``: ``base_dof``; ``method/nerf.yaml``: ``base_nerf``);
-``eval.yaml``, ``render.yaml`` and ``scene.yaml`` extend ``base_eval``, ``base_render`` and
-``base_scene``. Backbone schemas are registered by each backbone's config package
-(``dofnerf.backbones.<name>.conf``, a plugin's own), which Hydra imports when it looks for the
-backbone's files.
+option of a group extends its group's schema, stored under ``schema/<group>`` (not an option of the
+group itself): ``data/builtin.yaml`` extends ``/schema/data/builtin@_here_``, the folder options
+``/schema/data/folder``; ``method/dof.yaml`` and ``method/dof_paper.yaml`` ``/schema/method/dof``;
+``method/nerf.yaml`` ``/schema/method/nerf``. ``eval.yaml``, ``render.yaml`` and ``scene.yaml`` extend
+``base_eval``, ``base_render`` and ``base_scene``. Backbone schemas (``schema/backbone/<name>``) are
+registered by each backbone's config package (``dofnerf.backbones.<name>.conf``, a plugin's own), which
+Hydra imports when it looks for the backbone's files.
 """
 
 from __future__ import annotations
@@ -30,10 +31,10 @@ SCHEMAS = (
     (None, "base_eval", EvalAppConfig),
     (None, "base_render", RenderAppConfig),
     (None, "base_scene", SceneAppConfig),
-    ("data", "base_builtin", BuiltinDataConfig),
-    ("data", "base_folder", DataConfig),
-    ("method", "base_dof", DofMethodConfig),
-    ("method", "base_nerf", NerfMethodConfig),
+    ("schema/data", "builtin", BuiltinDataConfig),
+    ("schema/data", "folder", DataConfig),
+    ("schema/method", "dof", DofMethodConfig),
+    ("schema/method", "nerf", NerfMethodConfig),
 )
 
 
@@ -45,5 +46,6 @@ def register_schemas() -> None:
 
 
 def register_backbone_schema(name: str, schema: type) -> None:
-    """Store a backbone's schema as ``backbone/base_<name>`` (its YAML's defaults list names it)."""
-    ConfigStore.instance().store(group="backbone", name=f"base_{name}", node=schema)
+    """Store a backbone's schema as ``schema/backbone/<name>`` (its YAML's defaults list names it:
+    ``- /schema/backbone/<name>@_here_``)."""
+    ConfigStore.instance().store(group="schema/backbone", name=name, node=schema)

@@ -1,5 +1,5 @@
 # A built-in benchmark scene (generated on first use into the cache; see `dofnerf-scene list=true`).
 # Keys, types and defaults: dofnerf.config.schema.BuiltinDataConfig.
 defaults:
-  - base_builtin
+  - /schema/data/builtin@_here_
   - _self_

@@ -1,7 +1,7 @@
 # The LLFF layout (one images_<factor>/ folder): the paper's synthetic protocol and all-in-focus inputs.
 # Keys, types and defaults: dofnerf.config.schema.DataConfig.
 defaults:
-  - base_folder
+  - /schema/data/folder@_here_
   - _self_
 kind: folder
 root: ${oc.env:DOFNERF_DATA,???}

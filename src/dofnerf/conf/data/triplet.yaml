@@ -1,7 +1,7 @@
 # The DoF-NeRF real-world layout: <root>/<scene>/poses_bounds.npy + images_<factor>/{f4_bak,f4_obj,f11}.
 # Keys, types and defaults: dofnerf.config.schema.DataConfig.
 defaults:
-  - base_folder
+  - /schema/data/folder@_here_
   - _self_
 kind: folder
 root: ${oc.env:DOFNERF_DATA,???}

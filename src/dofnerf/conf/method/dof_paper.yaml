@@ -7,7 +7,7 @@
 # (lens=aperture_only etc.); a frozen parameter then keeps the released constant.
 # Keys, types and defaults: dofnerf.config.schema.DofMethodConfig (method) and LensConfig (lens).
 defaults:
-  - /method/base_dof@method
+  - /schema/method/dof@method
   - _self_
 
 method:

@@ -1,5 +1,5 @@
 """Hydra config package of the dsnerf plugin: backbone/dsnerf.yaml, backbone_profile/dsnerf_<profile>.yaml
-and the schema ``backbone/base_dsnerf`` (:class:`dofnerf_dsnerf.config.DSNeRFConfig`), registered on
+and the schema ``schema/backbone/dsnerf`` (:class:`dofnerf_dsnerf.config.DSNeRFConfig`), registered on
 import (Hydra imports this package when it looks for the backbone's files; the model is imported only
 through ``_target_`` when backbone=dsnerf is selected)."""
 

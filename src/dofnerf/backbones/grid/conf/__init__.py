@@ -1,5 +1,5 @@
 """Hydra config package of the built-in grid backbone: backbone/grid.yaml and its schema
-``backbone/base_grid`` (:class:`dofnerf.backbones.grid.config.GridConfig`), registered on import
+``schema/backbone/grid`` (:class:`dofnerf.backbones.grid.config.GridConfig`), registered on import
 (Hydra imports this package when it looks for the backbone's files)."""
 
 from dofnerf.backbones.grid.config import GridConfig

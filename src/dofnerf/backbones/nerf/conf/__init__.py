@@ -1,5 +1,5 @@
 """Hydra config package of the built-in NeRF backbone: backbone/nerf.yaml and its schema
-``backbone/base_nerf`` (:class:`dofnerf.backbones.nerf.config.NeRFConfig`), registered on import
+``schema/backbone/nerf`` (:class:`dofnerf.backbones.nerf.config.NeRFConfig`), registered on import
 (Hydra imports this package when it looks for the backbone's files)."""
 
 from dofnerf.backbones.nerf.config import NeRFConfig

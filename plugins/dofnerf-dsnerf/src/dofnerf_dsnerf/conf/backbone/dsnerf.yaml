@@ -2,6 +2,6 @@
 # points. Needs data.sparse_points=colmap|groundtruth. Keys, types and defaults:
 # dofnerf_dsnerf.config.DSNeRFConfig (NeRF's keys and the depth loss's; the constructor's defaults).
 defaults:
-  - base_dsnerf
+  - /schema/backbone/dsnerf@_here_
   - _self_
 _target_: dofnerf_dsnerf.model.DSNeRFBackbone

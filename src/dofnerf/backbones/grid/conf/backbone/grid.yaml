@@ -5,6 +5,6 @@
 # defaults). The framework adds scene_info at instantiate time; the learning rates per parameter group
 # (field / decoder / proposal) come from GridBackbone.default_lrs().
 defaults:
-  - base_grid
+  - /schema/backbone/grid@_here_
   - _self_
 _target_: dofnerf.backbones.grid.model.GridBackbone

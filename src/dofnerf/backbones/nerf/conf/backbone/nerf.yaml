@@ -3,6 +3,6 @@
 # defaults: dofnerf.backbones.nerf.config.NeRFConfig (the constructor's defaults). The framework adds
 # scene_info at instantiate time.
 defaults:
-  - base_nerf
+  - /schema/backbone/nerf@_here_
   - _self_
 _target_: dofnerf.backbones.nerf.model.NeRFBackbone
