@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import doctest
 import importlib
+import pkgutil
 
 import pytest
 import torch
 
-OPS_MODULES = ["camera_paths", "encoding", "optics", "sampling", "scatter", "scatter_reference", "volume"]
+import dofnerf.ops
+
+#: Every module of dofnerf.ops: each must carry at least one docstring example.
+OPS_MODULES = sorted(m.name for m in pkgutil.iter_modules(dofnerf.ops.__path__))
 
 
 @pytest.mark.parametrize("name", OPS_MODULES)

@@ -79,7 +79,7 @@ def validate_train_config(cfg: DictConfig) -> None:
     ema = require_positive_float(cfg, "train.ema_decay", allow_zero=True, allow_none=True)
     if ema is not None and ema >= 1.0:
         raise ConfigError(f"train.ema_decay={cfg.train.ema_decay!r}: expected a decay in [0, 1) or null (off)")
-    betas = cfg.train.get("adam_betas")
+    betas = cfg.train.adam_betas
     if betas is not None:
         ok = OmegaConf.is_list(betas) and len(betas) == 2 and all(
             isinstance(b, (int, float)) and not isinstance(b, bool) and 0.0 <= float(b) < 1.0 for b in betas
