@@ -93,7 +93,7 @@ INVALID_NUMBERS = [
     ("train.adam_eps=-1e-8", "train.adam_eps"),
     # a value of the wrong type: refused by the typed schema at composition
     ("train.lr=abc", "train.lr"),
-    ("train.steps=1.5", "train.steps"),
+    ("train.steps=ten", "train.steps"),
     ("lens.init_patches=many", "lens.init_patches"),
     ("method.in_focus_images_as_rays=maybe", "method.in_focus_images_as_rays"),
     ("backbone.width=wide", "backbone.width"),
@@ -220,7 +220,8 @@ def test_fuzzed_values_pass_or_raise_config_error(base_cfg, pairs):
         message = str(exc)
         assert message and "\n" not in message
         return
-    # passed: then no drawn value may be one that no key could accept (last write wins per key)
-    final = dict(pairs)
+    # passed: then no value may be one that no key could accept (last write wins per key); judged as
+    # stored, after the typed schema's conversion (a string "5" for an integer key is stored as 5)
+    final = {key: OmegaConf.select(cfg, key) for key in dict(pairs)}
     for key, value in final.items():
         assert not _must_reject(key, value), (key, value)
