@@ -13,7 +13,9 @@ from dofnerf.cli.colmap import main as colmap_main
 from dofnerf.cli.colmap import parse
 from dofnerf.data.colmap import colmap_to_opengl_c2w, run_colmap, umeyama
 from dofnerf.data.llff import load_scene
+from dofnerf.data.llff_format import decode_poses_bounds
 from dofnerf.data.samplers import project_points, sparse_depth_targets
+from dofnerf.data.scenes.generate import generate_scene
 from dofnerf.errors import USER_ERROR_EXIT_CODE, DataError, DofnerfError
 from dofnerf.io import write_png
 
@@ -88,6 +90,7 @@ def rendered(tmp_path_factory) -> tuple[Path, np.ndarray]:
     return folder, poses
 
 
+@pytest.mark.slow
 def test_colmap_recovers_cameras_up_to_similarity(rendered, tmp_path, capsys):
     folder, truth = rendered
     start = time.perf_counter()
@@ -149,6 +152,7 @@ def test_colmap_cli_on_triplet_uses_f11_and_loads(rendered, tmp_path, monkeypatc
     assert scene.sparse_points is not None and scene.num_images == 9
 
 
+@pytest.mark.slow
 def test_colmap_too_few_images(tmp_path, capsys):
     (tmp_path / "two").mkdir()
     for i in range(2):
@@ -160,6 +164,7 @@ def test_colmap_too_few_images(tmp_path, capsys):
     assert len(err) == 1 and err[0].startswith("dofnerf-colmap: error:")
 
 
+@pytest.mark.slow
 def test_colmap_no_model_on_featureless_images(tmp_path):
     (tmp_path / "flat").mkdir()
     for i in range(4):
@@ -169,6 +174,7 @@ def test_colmap_no_model_on_featureless_images(tmp_path):
     assert not (tmp_path / "out" / "poses_bounds.npy").exists()
 
 
+@pytest.mark.slow
 def test_colmap_unreadable_image(tmp_path):
     (tmp_path / "bad").mkdir()
     for i in range(3):
@@ -178,6 +184,7 @@ def test_colmap_unreadable_image(tmp_path):
         run_colmap(tmp_path / "bad", tmp_path / "out", progress=None)
 
 
+@pytest.mark.slow
 def test_colmap_missing_folder_and_bad_args(tmp_path):
     with pytest.raises(DataError, match="folder not found"):
         run_colmap(tmp_path / "nope", tmp_path / "out", progress=None)
@@ -210,13 +217,11 @@ def test_colmap_axes_conversion():
     np.testing.assert_allclose(c2w, np.concatenate([np.eye(3), c[:, None]], axis=1))
 
 
+@pytest.mark.slow
 def test_colmap_on_builtin_scene_all_in_focus(tmp_path, monkeypatch, capsys):
-    """End to end on the built-in generator's scene (skipped until the generator is importable)."""
-    generate = pytest.importorskip("dofnerf.data.scenes.generate")
-    from dofnerf.data.llff_format import decode_poses_bounds
-
+    """End to end on the built-in generator's scene: structure from motion recovers its cameras."""
     monkeypatch.setenv("DOFNERF_CACHE", str(tmp_path / "cache"))
-    root = generate.generate_scene("cards", tmp_path / "cards", width=256, height=192, num_views=9,
+    root = generate_scene("cards", tmp_path / "cards", width=256, height=192, num_views=9,
                                    lens_samples=2, aa_samples=4)
     truth, _, _ = decode_poses_bounds(np.load(Path(root) / "poses_bounds.npy"))
     result = run_colmap(root, tmp_path / "sfm", camera_model="SIMPLE_PINHOLE")

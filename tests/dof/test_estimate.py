@@ -79,6 +79,7 @@ def test_image_scores_mse_and_patch_log():
     assert relative_gain_of(float(mse[1, 0]), 1, "mse") == pytest.approx(1 / 6)
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("search", ["full", "fast"])
 def test_a_shared_aperture_is_recovered_with_each_images_focus(search):
     """Foreground-focused images blurred over most of the patch and background-focused ones with a
@@ -114,6 +115,7 @@ def _averaged_field_image(generator, *, K: float, focus: float, near_fraction: f
     return ImageEvidence(sharp=0.5 * (fg + bg), disparity=disparity, observed=observed)
 
 
+@pytest.mark.slow
 def test_per_image_search_misjudges_a_small_blurred_region_that_the_group_gets_right():
     """The failure the groups fix: with a field that averages the two captures, a background-focused
     image whose blurred foreground is a sliver of the patches is explained almost as well unblurred, so
@@ -159,6 +161,7 @@ def test_spread_subset_keeps_both_kinds_and_fast_search_skips_the_large_rungs(mo
                                  in_focus_max_radius_px=0.5, search="slow")
 
 
+@pytest.mark.slow
 def test_a_sharp_group_seen_by_a_noisy_field_is_in_focus():
     """All-in-focus images and a field with noise: the best blur only smooths the noise (under a pixel),
     so the group is in focus (K = 0) and no image is given a blur."""

@@ -5,12 +5,14 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from dofnerf.config import compose
 from dofnerf.runs.run import train_run
@@ -68,6 +70,7 @@ def test_smoke_run_through_both_phases_writes_metrics(tmp_path):
     assert again["wall_seconds"] == metrics["wall_seconds"]
 
 
+@pytest.mark.slow
 def test_resume_across_phase_boundary_is_exact(tmp_path):
     full, full_dir = _train(tmp_path / "full")
     stopped, part_dir = _train(tmp_path / "part", "train.stop_at_step=4")
@@ -84,6 +87,7 @@ def test_resume_across_phase_boundary_is_exact(tmp_path):
 
 
 @pytest.mark.parametrize("row,frozen,learned", [("aperture_only", "raw_focus", "raw_K"), ("focus_only", "raw_K", "raw_focus")])
+@pytest.mark.slow
 def test_frozen_lens_parameter_is_fixed_at_the_data_estimate(tmp_path, row, frozen, learned):
     """Table 6's "fixed" rows: the frozen parameter takes the data-driven estimate at the start of the
     joint phase (lens.fixed_at=estimate) and keeps it; it is not in the optimiser."""
@@ -115,6 +119,7 @@ def test_frozen_lens_parameter_is_fixed_at_the_data_estimate(tmp_path, row, froz
     assert metrics["identity"][key] is False
 
 
+@pytest.mark.slow
 def test_released_constant_fixes_a_frozen_parameter_in_physical_units(tmp_path):
     """lens.fixed_at=released: the frozen focus keeps the released trainer's constant (raw 0.5 in its
     legacy units), converted into physical units, whatever the data-driven estimate says."""
@@ -125,12 +130,14 @@ def test_released_constant_fixes_a_frozen_parameter_in_physical_units(tmp_path):
     torch.testing.assert_close(focus, torch.full_like(focus, released_constant_lens("physical")[1]), rtol=1e-5, atol=0)
 
 
+@pytest.mark.slow
 def test_baseline_method_has_no_lens(tmp_path):
     metrics, _ = _train(tmp_path, "method=nerf")
     assert metrics["lens"] is None and metrics["identity"]["method"] == "nerf"
     assert "joint_step_ms" not in metrics["timing_ms"]
 
 
+@pytest.mark.slow
 def test_in_focus_images_train_on_rays_in_the_joint_phase(tmp_path):
     """All-in-focus inputs whose lens init finds K = 0: every joint step trains the field on random rays
     of the in-focus images (the batches NeRF gets at those steps), and every in_focus_patch_every-th
@@ -153,6 +160,7 @@ def test_in_focus_images_train_on_rays_in_the_joint_phase(tmp_path):
     assert blurred["lens"]["summary"]["in_focus_ray_steps"] == 0  # defocused images keep their patches
 
 
+@pytest.mark.slow
 def test_lens_init_sub_pixel_blur_counts_as_in_focus(tmp_path):
     """lens.init_in_focus_max_radius_px: a best blur whose largest radius is under the threshold is
     noise smoothing, K = 0 (here a threshold no blur reaches: every image in focus; 0: rule off)."""
@@ -165,6 +173,7 @@ def test_lens_init_sub_pixel_blur_counts_as_in_focus(tmp_path):
     assert off["lens"]["summary"]["in_focus_ray_steps"] == 0
 
 
+@pytest.mark.slow
 def test_all_in_focus_dof_trains_the_field_exactly_as_nerf(tmp_path):
     """Table 5's property by construction: when every training image is found in focus, DoF-NeRF's
     field gets NeRF's batches and updates (same seed), so the two fields end bit-identical."""
@@ -179,6 +188,7 @@ def test_all_in_focus_dof_trains_the_field_exactly_as_nerf(tmp_path):
         assert torch.equal(nerf[key], dof[key]), key
 
 
+@pytest.mark.slow
 def test_legacy_units_run(tmp_path):
     metrics, _ = _train(tmp_path, "method.units=legacy")
     assert metrics["status"] == "finished"
@@ -191,6 +201,7 @@ def _cli(*args: str, cwd: Path, env_extra: dict | None = None) -> subprocess.Com
     return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=600)
 
 
+@pytest.mark.slow
 def test_cli_train_eval_render(tmp_path):
     proc = _cli("dofnerf.cli.train", *smoke_overrides(tmp_path), "hydra/job_logging=disabled", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -222,6 +233,7 @@ def test_cli_train_eval_render(tmp_path):
     assert proc.returncode == 2 and "blades=2" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.slow
 def test_bad_config_values_stop_before_work(tmp_path):
     for override, key in [
         ("train.lr=-1", "train.lr"),
@@ -235,31 +247,43 @@ def test_bad_config_values_stop_before_work(tmp_path):
     assert not list(tmp_path.rglob("metrics.json"))
 
 
-def test_main_job_prints_the_comparison_table(tmp_path):
-    """`make run`'s job, at smoke size: both methods train and the table names both with their renders."""
-    proc = _cli("dofnerf.cli.main_job", *smoke_overrides(tmp_path), cwd=tmp_path)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = proc.stdout
+@pytest.mark.slow
+def test_main_job_prints_the_comparison_table(tmp_path, capfd, monkeypatch):
+    """`make run`'s job, at smoke size: both methods train (each its own dofnerf-train process) and the
+    table names both with their renders; the printed PSNRs and gain are those of the runs' metrics.json."""
+    from dofnerf.cli.main_job import run
+    from dofnerf.runs.record import MetricsRecord
+
+    monkeypatch.chdir(tmp_path)
+    assert run(smoke_overrides(tmp_path)) == 0
+    out = capfd.readouterr().out
     assert "DoF-NeRF vs NeRF, all-in-focus test views" in out
     lines = [line for line in out.splitlines() if line.startswith(("nerf ", "dof "))]
     assert len(lines) == 2 and all("renders" in line for line in lines)
-    assert "DoF-NeRF gain:" in out
+    psnr = {}
+    for line in lines:
+        method, printed, *_, renders = line.split()
+        record = MetricsRecord.read(Path(renders).parent)
+        assert record.identity.method == method and printed == f"{record.metrics.psnr:.3f}"
+        psnr[method] = record.metrics.psnr
+    gain = re.search(r"DoF-NeRF gain: ([+-][0-9.]+) dB PSNR", out)
+    assert gain is not None and gain.group(1) == f"{psnr['dof'] - psnr['nerf']:+.3f}"
 
 
 def test_run_config_without_aperture_param_loads_as_softplus(tmp_path):
     """Runs saved before lens.aperture_param existed were trained with softplus: eval / render of such
     a run must read its raw_K as softplus, not as the new default's log."""
-    from dofnerf.config import plain_config
     from dofnerf.data.from_config import load_scene_from_config
     from dofnerf.data.scene import scene_info_for
+    from dofnerf.runs.load import saved_module_config
     from dofnerf.train.module import DofNerfModule
 
     cfg = compose(smoke_overrides(tmp_path))
-    plain = plain_config(cfg, skip=("hydra", "run_name"))
-    assert plain["lens"]["aperture_param"] == "log"  # the current default
-    del plain["lens"]["aperture_param"]
+    saved = OmegaConf.create(OmegaConf.to_container(cfg, resolve=False))  # as .hydra/config.yaml reads
+    assert saved.lens.aperture_param == "log"  # the current default
+    del saved.lens["aperture_param"]
     scene = load_scene_from_config(cfg.data)
-    module = DofNerfModule(plain, scene_info_for(scene), scene.num_images)
+    module = DofNerfModule(saved_module_config(saved), scene_info_for(scene), scene.num_images)
     assert module.lens.aperture_param == "softplus"
 
 
@@ -268,7 +292,7 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
     train.adam_betas / train.adam_eps say otherwise; the lens group keeps the framework's settings (in its
     own LazyAdam under lens.optimizer=lazy_adam, the default; in the field's Adam under lens.optimizer=adam);
     the field's Adam runs fused on CPU."""
-    from dofnerf.config import plain_config
+    from dofnerf.config import module_config
     from dofnerf.data.from_config import load_scene_from_config
     from dofnerf.data.scene import scene_info_for
     from dofnerf.train.module import DofNerfModule
@@ -277,8 +301,7 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
     def groups(*overrides):
         cfg = compose(smoke_overrides(tmp_path, *overrides))
         scene = load_scene_from_config(cfg.data)
-        module = DofNerfModule(plain_config(cfg, skip=("hydra", "run_name")), scene_info_for(scene),
-                               scene.num_images)
+        module = DofNerfModule(module_config(cfg), scene_info_for(scene), scene.num_images)
         from dofnerf.dof.lazy_adam import LazyAdam
 
         optimizers = module.configure_optimizers()
@@ -301,6 +324,7 @@ def test_optimizer_takes_the_backbones_adam_settings_and_config_overrides(tmp_pa
     assert custom["lens"] == grid["lens"]
 
 
+@pytest.mark.slow
 def test_grid_run_evaluates_and_saves_the_averages(tmp_path):
     """A grid smoke run with train.ema_decay: the checkpoint keeps raw parameters and their averages, a
     loaded run evaluates the averages, and they are what the run's final PSNR was measured on; the
@@ -329,6 +353,7 @@ def test_grid_run_evaluates_and_saves_the_averages(tmp_path):
     assert raw_result["psnr"] != pytest.approx(result["psnr"], abs=1e-6)
 
 
+@pytest.mark.slow
 def test_resume_with_parameter_averages_is_exact(tmp_path):
     """train.ema_decay: the averages are checkpoint state, so a resumed run continues them exactly."""
     extra = ("backbone=grid", "method=nerf", "train.ema_decay=0.9")
