@@ -115,3 +115,79 @@ def list_images(folder: str | os.PathLike) -> list[Path]:
     return sorted(
         p for p in folder.iterdir() if p.is_file() and not p.name.startswith(".") and p.suffix.lower() in IMAGE_SUFFIXES
     )
+
+
+#: PLY property types and their numpy dtypes (the names of the PLY 1.0 spec and their aliases).
+PLY_TYPES = {
+    "char": "i1", "int8": "i1", "uchar": "u1", "uint8": "u1", "short": "i2", "int16": "i2",
+    "ushort": "u2", "uint16": "u2", "int": "i4", "int32": "i4", "uint": "u4", "uint32": "u4",
+    "float": "f4", "float32": "f4", "double": "f8", "float64": "f8",
+}
+
+
+def write_ply(target: str | os.PathLike, xyz: np.ndarray, rgb: np.ndarray | None = None) -> Path:
+    """Atomically write a binary little-endian PLY point cloud: (M, 3) float positions and optional
+    (M, 3) colours (float in [0, 1] or uint8)."""
+    xyz = np.asarray(xyz, dtype="<f4").reshape(-1, 3)
+    fields = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")]
+    if rgb is not None:
+        colour = np.asarray(rgb)
+        colour = colour if colour.dtype == np.uint8 else to_uint8(colour)
+        fields += [("red", "u1"), ("green", "u1"), ("blue", "u1")]
+    records = np.empty(xyz.shape[0], dtype=fields)
+    records["x"], records["y"], records["z"] = xyz.T
+    if rgb is not None:
+        records["red"], records["green"], records["blue"] = colour.reshape(-1, 3).T
+    props = "".join(f"property {'float' if t == '<f4' else 'uchar'} {n}\n" for n, t in fields)
+    header = f"ply\nformat binary_little_endian 1.0\nelement vertex {xyz.shape[0]}\n{props}end_header\n"
+    return atomic_write_bytes(target, header.encode("ascii") + records.tobytes())
+
+
+def read_ply(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """The vertices of a PLY file (ascii or binary, vertex element first): ``xyz`` (M, 3) float64 and,
+    when present, ``rgb`` (M, 3) uint8. DataError naming the file when it is not such a PLY."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise DataError(f"{path}: cannot read ({exc.strerror}); expected a PLY point cloud") from None
+    end = raw.find(b"end_header")
+    if not raw.startswith(b"ply") or end < 0:
+        raise DataError(f"{path}: not a PLY file (no 'ply' magic / end_header)")
+    header = raw[:end].decode("ascii", errors="replace").splitlines()
+    body = raw[raw.index(b"\n", end) + 1:]
+    fmt, count, props, element = None, None, [], None
+    for line in header:
+        words = line.split()
+        if not words:
+            continue
+        if words[0] == "format":
+            fmt = words[1]
+        elif words[0] == "element":
+            element = words[1]
+            if element == "vertex":
+                count = int(words[2])
+        elif words[0] == "property" and element == "vertex":
+            if words[1] == "list" or words[1] not in PLY_TYPES:
+                raise DataError(f"{path}: vertex property {' '.join(words[1:])!r} is not supported")
+            props.append((words[2], PLY_TYPES[words[1]]))
+    names = [n for n, _ in props]
+    if count is None or not {"x", "y", "z"} <= set(names):
+        raise DataError(f"{path}: no vertex element with x, y, z properties")
+    try:
+        if fmt == "ascii":
+            table = np.loadtxt(body.decode("ascii").splitlines()[:count], ndmin=2) if count else np.zeros((0, len(props)))
+            columns = {n: table[:, i] for i, n in enumerate(names)}
+        elif fmt in ("binary_little_endian", "binary_big_endian"):
+            order = "<" if fmt == "binary_little_endian" else ">"
+            dtype = np.dtype([(n, order + t) for n, t in props])
+            records = np.frombuffer(body, dtype=dtype, count=count)
+            columns = {n: records[n] for n in names}
+        else:
+            raise DataError(f"{path}: PLY format {fmt!r}; expected ascii or binary")
+    except (ValueError, UnicodeDecodeError) as exc:
+        raise DataError(f"{path}: truncated or malformed PLY vertex data ({exc})") from None
+    out = {"xyz": np.stack([columns[k] for k in ("x", "y", "z")], axis=1).astype(np.float64)}
+    if {"red", "green", "blue"} <= set(names):
+        out["rgb"] = np.stack([columns[k] for k in ("red", "green", "blue")], axis=1).astype(np.uint8)
+    return out

@@ -143,7 +143,7 @@ def test_colmap_cli_on_triplet_uses_f11_and_loads(rendered, tmp_path, monkeypatc
     code = colmap_main([f"images={root}", f"out={root}", "matcher=sequential"])
     assert code == 0
     err = capsys.readouterr().err
-    assert "[colmap 1/4]" in err and "[colmap 4/4]" in err and "done: 9 images" in err
+    assert "[colmap 1/4]" in err and "[colmap 4/4]" in err and "done: 9/9 images registered" in err
     monkeypatch.setenv("DOFNERF_CACHE", str(tmp_path / "cache"))
     scene = load_scene(root, holdout=4)
     assert scene.sparse_points is not None and scene.num_images == 9
@@ -179,7 +179,7 @@ def test_colmap_unreadable_image(tmp_path):
 
 
 def test_colmap_missing_folder_and_bad_args(tmp_path):
-    with pytest.raises(DataError, match="folder not found"):
+    with pytest.raises(DataError, match="nope: not found"):
         run_colmap(tmp_path / "nope", tmp_path / "out", progress=None)
     with pytest.raises(DataError, match="matcher='vocab'"):
         run_colmap(tmp_path, tmp_path / "out", matcher="vocab", progress=None)

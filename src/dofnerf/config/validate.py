@@ -93,7 +93,19 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_positive_int(cfg, "checkpoint.every_steps")
     require_choice(cfg, "eval.lpips_net", ["alex", "vgg"])
     require_positive_int(cfg, "data.holdout")
-    require_positive_int(cfg, "data.factor")
+    if cfg.data.kind in ("path", "folder") and (OmegaConf.is_missing(cfg.data, "root") or cfg.data.get("root") in (None, "", "???")):
+        raise ConfigError(
+            "data.root is not set: "
+            + ("data=path needs the scene folder, e.g. dofnerf-train data=path data.root=/path/to/scene "
+               "(a folder with poses_bounds.npy and images/, as dofnerf-colmap writes)" if cfg.data.kind == "path"
+               else "point it at the folder that holds your scenes (data.root=/path/to/dataset, or export DOFNERF_DATA=...)")
+        )
+    if cfg.data.get("factor") != "auto":
+        require_positive_int(cfg, "data.factor")
+    else:
+        require_positive_float(cfg, "data.max_image_memory_mb")
+    if cfg.data.get("sharp_every") is not None:
+        require_positive_int(cfg, "data.sharp_every")
     require_choice(cfg, "data.train_mix", ["alternate", "f4_obj", "f4_bak", "f11"])
     if cfg.data.kind == "builtin":
         if not is_builtin_scene(str(_get(cfg, "data.scene"))):

@@ -71,6 +71,10 @@ POSE_ORTHONORMAL_TOLERANCE = 1e-2
 """Largest |R^T R - I| entry accepted for a pose rotation: guards against garbage or scaled rotations
 in poses_bounds.npy (COLMAP output is orthonormal to ~1e-7; the float32 round trip to ~1e-6)."""
 
+FOCAL_SPREAD_WARN = 1e-3
+"""Per-image focal lengths (poses_bounds.npy's hwf column) that differ by more than this fraction of
+their median are reported: the loader's rays use one focal length, the median."""
+
 RECENTER_MIN_NORM = 1e-12
 """Smallest norm of the summed viewing / up axes accepted when building the average pose: guards the
 normalisation in :func:`average_pose` (cameras looking in exactly cancelling directions)."""
@@ -221,7 +225,7 @@ def split_ids(num_images: int, holdout: int) -> tuple[np.ndarray, np.ndarray]:
 
 def check_factor(factor: object) -> int:
     if isinstance(factor, bool) or not isinstance(factor, (int, np.integer)) or factor < 1:
-        raise DataError(f"factor={factor!r}: expected a positive int (1 = images/, n = images_n/)")
+        raise DataError(f"factor={factor!r}: expected a positive int (1 = images/, n = images_n/) or auto")
     return int(factor)
 
 
@@ -283,20 +287,37 @@ def _cache_folder(root: Path, factor: int) -> Path:
 
 
 def _resize_tree(source: Path, target: Path, factor: int, subfolders: Sequence[str]) -> None:
-    """Write ``target`` (complete, atomically renamed into place) with every image of ``source`` resized."""
+    """Write ``target`` (complete, atomically renamed into place) with every image of ``source`` resized.
+
+    One image is decoded at a time (a folder of full-size photos never sits in memory at once); every
+    image of a folder must have the first one's size."""
     target.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent))
     try:
         for sub in subfolders:
-            images, files = load_image_folder(source / sub if sub else source)
-            h, w = images.shape[1] // factor, images.shape[2] // factor
-            if h < 1 or w < 1:
-                raise DataError(f"{files[0]}: too small ({images.shape[2]}x{images.shape[1]}) for factor={factor}")
-            small = area_resize(images, h, w).numpy()
+            folder = source / sub if sub else source
+            if not folder.is_dir():
+                raise DataError(f"{folder}: folder not found; expected a folder of images")
+            files = list_images(folder)
+            if not files:
+                raise DataError(f"{folder}: no image files; expected one image per pose (png, jpg, ...)")
             out_dir = tmp / sub if sub else tmp
             out_dir.mkdir(parents=True, exist_ok=True)
-            for path, image in zip(files, small):
-                write_png(out_dir / (path.stem + ".png"), image)
+            first = None
+            for path in files:
+                array = read_image(path)
+                if first is None:
+                    first = array.shape
+                    h, w = first[0] // factor, first[1] // factor
+                    if h < 1 or w < 1:
+                        raise DataError(f"{path}: too small ({first[1]}x{first[0]}) for factor={factor}")
+                elif array.shape != first:
+                    raise DataError(
+                        f"{path}: size {array.shape[1]}x{array.shape[0]} differs from {files[0].name} "
+                        f"({first[1]}x{first[0]}); expected one resolution per folder"
+                    )
+                small = area_resize(torch.from_numpy(array)[None], h, w)[0].numpy()
+                write_png(out_dir / (path.stem + ".png"), small)
         try:
             os.rename(tmp, target)
         except OSError:
@@ -305,6 +326,46 @@ def _resize_tree(source: Path, target: Path, factor: int, subfolders: Sequence[s
     finally:
         if tmp.exists():
             shutil.rmtree(tmp, ignore_errors=True)
+
+
+#: Bytes per decoded pixel of a loaded image set: RGB float32.
+BYTES_PER_PIXEL = 3 * 4
+#: Largest factor ``factor=auto`` tries before giving up.
+MAX_AUTO_FACTOR = 64
+
+
+def image_sets(layout: str, aif_folder: Optional[str | os.PathLike] = None) -> int:
+    """How many full image sets (one image per pose) the loader holds in memory: the triplet layout's
+    three kinds, or the LLFF folder (plus its all-in-focus folder), plus the assembled view stack."""
+    return (len(KINDS) if layout == "triplet" else 1 + (aif_folder is not None)) + 1
+
+
+def auto_factor(height: int, width: int, num_images: int, sets: int, budget_mb: float) -> int:
+    """Smallest integer factor f whose decoded images, ``num_images * sets * (height // f) *
+    (width // f) * BYTES_PER_PIXEL`` bytes, fit ``budget_mb`` (MiB). DataError when none up to
+    MAX_AUTO_FACTOR does."""
+    if not budget_mb > 0:
+        raise DataError(f"data.max_image_memory_mb={budget_mb!r}: expected a positive number of MiB")
+    budget = float(budget_mb) * 2**20
+    for f in range(1, MAX_AUTO_FACTOR + 1):
+        if num_images * sets * (height // f) * (width // f) * BYTES_PER_PIXEL <= budget:
+            return f
+    raise DataError(
+        f"data.max_image_memory_mb={budget_mb}: {num_images} images of {width}x{height} do not fit even at factor "
+        f"{MAX_AUTO_FACTOR}; raise the budget"
+    )
+
+
+def resolve_factor(root: Path, factor: object, layout: str, budget_mb: float,
+                   aif_folder: Optional[str | os.PathLike] = None) -> int:
+    """``factor`` as an int: itself, or for ``"auto"`` :func:`auto_factor` of the poses' full size
+    (poses_bounds.npy's H, W) and the number of poses."""
+    if factor != "auto":
+        return check_factor(factor)
+    array = read_poses_bounds(root / POSES_BOUNDS_FILE)
+    _, hwf, _ = decode_poses_bounds(array)
+    height, width = int(round(hwf[0, 0])), int(round(hwf[0, 1]))
+    return auto_factor(height, width, array.shape[0], image_sets(layout, aif_folder), float(budget_mb))
 
 
 def resolve_image_root(root: Path, factor: int, subfolders: Sequence[str]) -> Path:
@@ -484,6 +545,8 @@ def load_scene(
     name: Optional[str] = None,
     llff_kind: str = KIND_ALL_IN_FOCUS,
     aif_folder: Optional[str | os.PathLike] = None,
+    sharp_every: Optional[int] = None,
+    photos_sharp: bool = True,
 ) -> SceneData:
     """Load a scene folder into working units.
 
@@ -500,6 +563,11 @@ def load_scene(
         llff_kind: llff layout only: the capture kind its images are (default all-in-focus ``f11``).
         aif_folder: llff layout only: optional folder (relative to root or absolute) of all-in-focus
             images, one per pose, used as test targets and ``aif_images``; default: the image itself.
+        sharp_every: llff layout only: images ``i % sharp_every == 0`` are sharp (all-in-focus) photos
+            and are the test views (Deblur-NeRF's split); ``holdout`` must equal it.
+        photos_sharp: llff layout without ``aif_folder`` / ``sharp_every``: whether the photos
+            themselves are all-in-focus (false for shallow-DoF photos: the held-out views then have
+            no sharp reference, which ``extras["reference"]`` records).
     Returns:
         SceneData; ``extras`` may hold ``depth`` ((N, H, W) working units), ``files`` (per kind,
         the image paths), ``bounds`` ((N, 2) working units) and ``image_folder``.
@@ -568,7 +636,13 @@ def load_scene(
 
     # --- poses
     c2w, hwf, bounds = decode_poses_bounds(array)
-    focal_px = float(hwf[0, 2]) / factor
+    focal_px = float(np.median(hwf[:, 2])) / factor
+    focal_spread = float(np.ptp(hwf[:, 2]) / np.median(hwf[:, 2]))
+    if focal_spread > FOCAL_SPREAD_WARN:
+        warnings.warn(
+            f"{root / POSES_BOUNDS_FILE}: focal lengths differ by {100 * focal_spread:.2f}% between images "
+            f"({hwf[:, 2].min():.1f}..{hwf[:, 2].max():.1f} px); rays use one focal length, the median", stacklevel=2
+        )
     with np.errstate(over="ignore", invalid="ignore"):
         c2w, bounds, scale, transform = normalize_scene(c2w, bounds, bd_factor, recenter)
     with np.errstate(over="ignore", invalid="ignore"):
@@ -584,6 +658,19 @@ def load_scene(
             "or bounds; expected bounds and camera positions of moderate magnitude"
         )
 
+    # --- what the held-out views are scored against
+    if layout == "triplet":
+        reference = {"sharp": True, "source": "f11"}
+    elif aif_folder is not None:
+        reference = {"sharp": True, "source": "aif_folder"}
+    elif sharp_every is not None:
+        if isinstance(sharp_every, bool) or int(sharp_every) < 2 or int(sharp_every) != int(holdout):
+            raise DataError(f"sharp_every={sharp_every!r} with holdout={holdout}: expected an int >= 2 equal to holdout "
+                            "(the sharp photos are the held-out views)")
+        reference = {"sharp": True, "source": f"every {int(sharp_every)}-th image"}
+    else:
+        reference = {"sharp": bool(photos_sharp), "source": "photos"}
+
     # --- which image each view holds
     test_set = set(int(i) for i in test_ids)
     images = torch.empty((n, height, width, 3), dtype=torch.float32)
@@ -598,6 +685,7 @@ def load_scene(
     aif_images = per_kind.get(KIND_ALL_IN_FOCUS)
 
     extras: dict = {
+        "reference": reference,
         "files": files,
         "bounds": torch.from_numpy(bounds.astype(np.float32)),
         "image_folder": str(image_root),

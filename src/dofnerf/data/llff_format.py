@@ -26,13 +26,13 @@ def llff_to_opengl_columns(c2w_llff: np.ndarray) -> np.ndarray:
 
 
 def encode_poses_bounds(
-    c2w_opengl: np.ndarray, height: int, width: int, focal_px: float, bounds: np.ndarray
+    c2w_opengl: np.ndarray, height: int, width: int, focal_px: float | np.ndarray, bounds: np.ndarray
 ) -> np.ndarray:
     """Build the (N, 17) array.
 
     Args:
         c2w_opengl: (N, 3, 4) camera-to-world, OpenGL axes.
-        height, width: image size in pixels; focal_px: focal length in pixels.
+        height, width: image size in pixels; focal_px: focal length in pixels, one for all or (N,) per image.
         bounds: (N, 2) near and far scene depth per image (positive, near < far).
     Returns:
         (N, 17) float64.
@@ -40,7 +40,8 @@ def encode_poses_bounds(
     c2w_opengl = np.asarray(c2w_opengl, dtype=np.float64)
     n = c2w_opengl.shape[0]
     llff = opengl_to_llff_columns(c2w_opengl)
-    hwf = np.broadcast_to(np.array([height, width, focal_px], dtype=np.float64)[None, :, None], (n, 3, 1))
+    focal = np.broadcast_to(np.asarray(focal_px, dtype=np.float64).reshape(-1), (n,))
+    hwf = np.stack([np.full(n, float(height)), np.full(n, float(width)), focal], axis=1)[:, :, None]
     mat = np.concatenate([llff, hwf], axis=-1)  # (N, 3, 5)
     return np.concatenate([mat.reshape(n, 15), np.asarray(bounds, dtype=np.float64).reshape(n, 2)], axis=1)
 
