@@ -230,3 +230,53 @@ def test_colmap_on_builtin_scene_all_in_focus(tmp_path, monkeypatch, capsys):
     # the triplet folder itself loads with the COLMAP points once they sit next to it
     scene = load_scene(root, holdout=4)
     assert scene.lens_truth is not None and scene.extras["depth"].shape == (9, 192, 256)
+
+
+# --------------------------------------------------------------------------------------------------
+# robustness: partial registration, video input, undistortion, per-image cameras
+
+
+def _tree(folder: Path) -> dict:
+    return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_partial_registration_keeps_registered_images(rendered, tmp_path, capsys):
+    folder, _ = rendered
+    photos = tmp_path / "photos"
+    photos.mkdir()
+    for p in sorted(folder.iterdir()):
+        (photos / p.name).write_bytes(p.read_bytes())
+    write_png(photos / "100.png", np.full((H, W, 3), 0.5))  # a featureless photo: it cannot register
+    before = _tree(photos)
+    result = run_colmap(photos, tmp_path / "scene", camera_model="SIMPLE_PINHOLE", num_threads=1, progress=print)
+    out = capsys.readouterr().out
+    assert result.unregistered == ["100.png"] and len(result.image_names) == 9
+    assert "registered 9/10 images; left out (no pose): 100.png" in out and "done: 9/10 images registered" in out
+    assert np.load(result.poses_bounds_path).shape == (9, 17)
+    assert sorted(p.name for p in (tmp_path / "scene" / "images").iterdir()) == [f"{i:03d}.png" for i in range(9)]
+    assert _tree(photos) == before  # the input is only read
+    with pytest.raises(DataError, match="registered 9/10 images, fewer than min_registered=10 .*not registered: 100.png"):
+        run_colmap(photos, tmp_path / "scene2", camera_model="SIMPLE_PINHOLE", min_registered=10, progress=None)
+    with pytest.raises(DataError, match="is inside the input"):
+        run_colmap(photos, photos / "out", progress=None)
+
+
+def test_undistortion_and_per_image_cameras(rendered, tmp_path):
+    folder, _ = rendered
+    result = run_colmap(folder, tmp_path / "scene", camera_model="SIMPLE_RADIAL", camera_mode="per_image",
+                        num_threads=1, progress=None)
+    pb = np.load(result.poses_bounds_path)
+    focal = pb[:, 14]
+    # one camera per image: each row keeps its own focal length (refined separately, so not all equal)
+    assert len(set(np.round(focal, 6))) > 1 and np.allclose(focal, FOCAL, rtol=0.03)
+    # SIMPLE_RADIAL estimates a (small, non-zero) k: the scene is written undistorted, as a pinhole model
+    assert result.undistorted
+    import pycolmap
+
+    model = pycolmap.Reconstruction(str(tmp_path / "scene" / "colmap" / "undistorted" / "sparse"))
+    assert {c.model_name for c in model.cameras.values()} == {"PINHOLE"}
+    images = sorted((tmp_path / "scene" / "images").iterdir())
+    assert len(images) == 9 and images[0].read_bytes() != (folder / images[0].name).read_bytes()
+    with pytest.warns(UserWarning, match="focal lengths differ"):
+        scene = load_scene(tmp_path / "scene", layout="llff", holdout=4)
+    assert scene.focal_px == pytest.approx(float(np.median(focal)))

@@ -192,6 +192,17 @@ def camera_has_distortion(camera) -> bool:
     return any(abs(params[i]) > DISTORTION_ZERO for i in extra)
 
 
+def undistort_options():
+    """pycolmap undistortion that keeps every image's size (scale 1, no blank pixels: the border the
+    distortion moves out of view is cropped), so that per-image cameras stay one image size."""
+    import pycolmap
+
+    options = pycolmap.UndistortCameraOptions()
+    options.min_scale = options.max_scale = 1.0
+    options.blank_pixels = 0.0
+    return options
+
+
 def exif_focal_lengths(files: Sequence[Path]) -> list[Optional[float]]:
     """Each photo's EXIF focal length in mm (None where the file has none)."""
     from PIL import Image
@@ -448,7 +459,8 @@ def run_colmap(
     elif undistort and distorted:
         target = work / "undistorted"
         _say(progress, f"  undistorting {len(kept)} images into a pinhole model ({target})")
-        pycolmap.undistort_images(str(target), str(model_dir), str(folder), image_names=kept)
+        pycolmap.undistort_images(str(target), str(model_dir), str(folder), image_names=kept,
+                                  undistort_options=undistort_options())
         best = pycolmap.Reconstruction(str(target / "sparse"))
         image_folder = target / "images"
         undistorted = True

@@ -35,6 +35,7 @@ from dofnerf.data.colmap import (
     camera_from_world_matrices,
     camera_has_distortion,
     opengl_c2w_to_colmap,
+    undistort_options,
     sparse_arrays,
     write_llff_scene,
 )
@@ -115,7 +116,8 @@ def import_colmap_model(
 
         target = out / "colmap" / "undistorted"
         _say(progress, f"undistorting {len(names)} images into a pinhole model ({target})")
-        pycolmap.undistort_images(str(target), str(model), str(images), image_names=names)
+        pycolmap.undistort_images(str(target), str(model), str(images), image_names=names,
+                                  undistort_options=undistort_options())
         rec = pycolmap.Reconstruction(str(target / "sparse"))
         image_folder = target / "images"
     elif distorted:
