@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import sys
+
 import hydra
 from omegaconf import DictConfig
 
@@ -17,8 +19,20 @@ def _app(cfg: DictConfig) -> None:
     print(f"renders written to {out}")
 
 
+def pixel_override(argv: list[str]) -> list[str]:
+    """``focus_at=x,y`` -> ``focus_at=[x,y]`` (Hydra reads a bare comma list as a sweep)."""
+    out = []
+    for arg in argv:
+        key, sep, value = arg.partition("=")
+        if key.lstrip("+") == "focus_at" and sep and "," in value and not value.startswith(("[", "'", '"')):
+            arg = f"{key}=[{value}]"
+        out.append(arg)
+    return out
+
+
 def main() -> None:
     prepare_hydra()
+    sys.argv[1:] = pixel_override(sys.argv[1:])
     _app()
 
 

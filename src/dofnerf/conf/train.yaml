@@ -9,6 +9,7 @@ defaults:
   - lens: learn_both
   - method: dof
   - trainer: default
+  - logger: tensorboard   # csv | tensorboard (CSV + TensorBoard) | wandb (CSV + TensorBoard + W&B)
   - launcher: sequential
   - profile: cpu
   # per-backbone settings of a profile (sample counts, widths): backbone_profile/<backbone>_<profile>.yaml

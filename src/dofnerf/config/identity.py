@@ -21,10 +21,10 @@ from omegaconf import DictConfig, OmegaConf
 from dofnerf.config.compose import plain_config
 
 #: Keys that do not change what a run trains, left out of :func:`config_hash`: Hydra's own node, where
-#: runs go, resume / overwrite flags, torch threads, the sweep's bookkeeping (``report``, ``reuse_from``),
+#: runs go, resume / overwrite flags, torch threads, the loggers, the sweep's bookkeeping (``report``, ``reuse_from``),
 #: where this launch stops training, and the console progress bar. Dotted keys name nested entries.
 HASH_EXCLUDED_KEYS = ("hydra", "output_root", "run_name", "resume", "force", "threads", "report", "reuse_from",
-                      "search")
+                      "search", "logger")
 HASH_EXCLUDED_NESTED = ("train.stop_at_step", "trainer.enable_progress_bar")
 #: Hex digits of the config hash that a run folder's name carries (metrics.json keeps all 16).
 RUN_NAME_HASH_DIGITS = 8

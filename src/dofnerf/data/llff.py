@@ -569,7 +569,8 @@ def load_scene(
             themselves are all-in-focus (false for shallow-DoF photos: the held-out views then have
             no sharp reference, which ``extras["reference"]`` records).
     Returns:
-        SceneData; ``extras`` may hold ``depth`` ((N, H, W) working units), ``files`` (per kind,
+        SceneData; ``extras`` holds ``reference`` (what held-out views are scored against) and
+        ``recenter_transform`` ((4, 4): scaled dataset points -> working points); it may hold ``depth`` ((N, H, W) working units), ``files`` (per kind,
         the image paths), ``bounds`` ((N, 2) working units) and ``image_folder``.
     Raises:
         DataError (one message naming the file or value) for every bad-input case.
@@ -686,6 +687,7 @@ def load_scene(
 
     extras: dict = {
         "reference": reference,
+        "recenter_transform": transform,
         "files": files,
         "bounds": torch.from_numpy(bounds.astype(np.float32)),
         "image_folder": str(image_root),

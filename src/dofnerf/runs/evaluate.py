@@ -17,6 +17,7 @@ from dofnerf.dof.recovery import image_recovery, recovery_summary
 from dofnerf.dof.units import K_to_dataset, disparity_to_dataset
 from dofnerf.runs.load import load_run
 from dofnerf.runs.record import METRICS_FILE, MetricsRecord, Scores
+from dofnerf.runs.refocus import reference_block, refocus_gamma
 from dofnerf.runs.scores import LpipsScorer, mean_or_none, psnr, ssim
 from dofnerf.train.timing import sync
 
@@ -176,9 +177,10 @@ def evaluate_run(run_dir: str | Path, *, checkpoint=None, lpips_net: Optional[st
     cfg, scene, module = load_run(run_dir, checkpoint, device=device)
     net = lpips_net or str(cfg.eval.lpips_net)
     lpips = LpipsScorer(net, device=device)
+    sharp = ((scene.extras or {}).get("reference") or {}).get("sharp", True)
     result = evaluate_views(
         module.backbone, scene, scene.test_ids.tolist(), chunk=int(cfg.eval.chunk_rays), lpips=lpips,
-        device=device, keep_images=False,
+        device=device, keep_images=not sharp,
     )
     path = Path(run_dir) / METRICS_FILE
     record = MetricsRecord.read(path) if path.is_file() else MetricsRecord(status="evaluated")
@@ -186,5 +188,6 @@ def evaluate_run(run_dir: str | Path, *, checkpoint=None, lpips_net: Optional[st
     record.views = result["views"]
     record.render_seconds_per_image = result["render_seconds_per_image"]
     record.lens = lens_report(module, scene)
+    record.reference = reference_block(scene, result.get("images"), gamma=refocus_gamma(cfg), lpips=lpips)
     record.write(run_dir)
     return record

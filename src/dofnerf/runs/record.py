@@ -7,7 +7,11 @@ The file's keys, in this order (existing runs and reports read them)::
     learn_aperture, learn_focus, profile, experiment, seed, git_commit, config_hash, run_dir}, config,
     metrics{psnr, ssim, lpips, lpips_net, lpips_note}, views, steps, wall_seconds, train_seconds,
     timing_ms, render_seconds_per_image, field_evals_per_ray, peak_memory_mb, device, threads, curve,
-    lens [, reused_from]
+    lens, reference [, reused_from]
+
+``reference``: what the held-out views were scored against: ``{sharp, source}``, and when they have
+no sharp reference (``sharp: false``, shallow-DoF photos) a ``note`` and ``refocused`` scores (see
+:mod:`dofnerf.runs.refocus`).
 
 Its presence in a run folder means the run finished (it is written last, atomically). A file written by
 an older version may lack keys: they read as None.
@@ -83,6 +87,7 @@ class MetricsRecord:
     threads: Optional[int] = None
     curve: list = field(default_factory=list)
     lens: Optional[dict] = None
+    reference: Optional[dict] = None
     reused_from: Optional[str] = None
     """set when the run was copied from a finished twin of the same config hash (written only then)"""
 

@@ -35,6 +35,7 @@ from dofnerf.runs.folder import (
 from dofnerf.runs.load import lens_group_of_image
 from dofnerf.runs.machine import device_name, git_commit, peak_memory_mb, set_threads
 from dofnerf.runs.record import MetricsRecord, RunIdentity
+from dofnerf.runs.refocus import reference_block, refocus_gamma
 from dofnerf.runs.scores import LpipsScorer
 from dofnerf.train.fit import build_trainer, curve_callback, quiet_lightning
 from dofnerf.train.module import DofNerfModule
@@ -133,9 +134,11 @@ def finish_run(cfg: DictConfig, module: DofNerfModule, scene, run_dir: Path, *, 
     result = evaluate_views(
         module.backbone, scene, scene.test_ids.tolist(), chunk=int(cfg.eval.chunk_rays), lpips=lpips, device=device
     )
-    for index, image in result.pop("images").items():
+    images = result.pop("images")
+    for index, image in images.items():
         write_png(run_dir / "renders" / f"test_{index:03d}.png", image["rgb"].numpy())
     stats_probe = evaluate_stats(module, scene)
+    reference = reference_block(scene, images, gamma=refocus_gamma(cfg), lpips=lpips)
     record = MetricsRecord(
         status="finished",
         identity=run_identity_record(cfg, run_dir),
@@ -153,6 +156,7 @@ def finish_run(cfg: DictConfig, module: DofNerfModule, scene, run_dir: Path, *, 
         threads=torch.get_num_threads(),
         curve=curve,
         lens=lens_report(module, scene),
+        reference=reference,
     )
     record.write(run_dir)
     return record.to_dict()

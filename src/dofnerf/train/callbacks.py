@@ -54,8 +54,10 @@ class CurveCallback(L.Callback):
     checkpoints, so a resumed run continues it.
     """
 
-    def __init__(self, every: int, num_views: int, chunk: int, preview_dir: Optional[Path]) -> None:
+    def __init__(self, every: int, num_views: int, chunk: int, preview_dir: Optional[Path],
+                 preview_to_loggers: bool = False) -> None:
         self.every = int(every)
+        self.preview_to_loggers = bool(preview_to_loggers)
         self.num_views = int(num_views)
         self.chunk = int(chunk)
         self.preview_dir = Path(preview_dir) if preview_dir else None
@@ -90,13 +92,14 @@ class CurveCallback(L.Callback):
         pl_module.last_test_psnr = result["psnr"]
         for logger in trainer.loggers:
             logger.log_metrics({"curve/test_psnr": result["psnr"], "curve/wall_seconds": self.train_seconds}, step=step)
-        if self.preview_dir is not None:
+        if self.preview_dir is not None or self.preview_to_loggers:
             index = ids[0]
             image = result["images"][index]
-            write_png(
-                self.preview_dir / f"step{step:07d}.png",
-                preview_strip(image["rgb"], scene.images[index].float(), image["disparity"]),
-            )
+            strip = preview_strip(image["rgb"], scene.images[index].float(), image["disparity"])
+            if self.preview_dir is not None:
+                write_png(self.preview_dir / f"step{step:07d}.png", strip)
+            if self.preview_to_loggers:
+                log_preview(trainer.loggers, strip, step, f"preview/view_{index:03d}")
 
     def state_dict(self) -> dict:
         return {"points": self.points, "train_seconds": self.train_seconds}
@@ -104,6 +107,21 @@ class CurveCallback(L.Callback):
     def load_state_dict(self, state_dict: dict) -> None:
         self.points = list(state_dict.get("points", []))
         self.train_seconds = float(state_dict.get("train_seconds", 0.0))
+
+
+def log_preview(loggers, strip: np.ndarray, step: int, tag: str) -> int:
+    """Send an (H, W, 3) preview image to the loggers that take images (TensorBoard, W&B); returns
+    how many took it."""
+    taken = 0
+    for logger in loggers:
+        experiment = getattr(logger, "experiment", None)
+        if type(logger).__name__ == "TensorBoardLogger" and hasattr(experiment, "add_image"):
+            experiment.add_image(tag, strip, global_step=step, dataformats="HWC")
+            taken += 1
+        elif hasattr(logger, "log_image"):
+            logger.log_image(key=tag, images=[strip], step=step)
+            taken += 1
+    return taken
 
 
 class PhaseProgressBar(TQDMProgressBar):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import logging
 import sys
 import warnings
@@ -12,6 +13,7 @@ from lightning.pytorch.callbacks import ModelCheckpoint
 from lightning.pytorch.loggers import CSVLogger, TensorBoardLogger
 from omegaconf import DictConfig, OmegaConf
 
+from dofnerf.errors import ConfigError
 from dofnerf.train.callbacks import AtomicCheckpointIO, CurveCallback, PhaseProgressBar, PlainProgressLog, StopAtStep
 
 #: Lightning's notices that do not apply to step-sampled manual-optimisation training (real warnings stay).
@@ -43,7 +45,29 @@ def curve_callback(cfg: DictConfig, run_dir: Path) -> CurveCallback:
         num_views=int(cfg.eval.curve_views),
         chunk=int(cfg.eval.chunk_rays),
         preview_dir=run_dir / "previews",
+        preview_to_loggers=bool((cfg.get("logger") or {}).get("preview_images", False)),
     )
+
+
+def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
+    """The loggers of the ``logger`` config group (default: CSV and TensorBoard); ConfigError when W&B
+    is selected but not installed."""
+    chosen = cfg.get("logger") or {"csv": True, "tensorboard": True}
+    loggers = []
+    if chosen.get("csv", True):
+        # one CSV folder per session (a resumed run must not overwrite the earlier session's log)
+        loggers.append(CSVLogger(str(run_dir), name="logs", version=f"csv-{len(list((run_dir / 'logs').glob('csv-*')))}"))
+    if chosen.get("tensorboard", True):
+        loggers.append(TensorBoardLogger(str(run_dir), name="logs", version="tb", default_hp_metric=False))
+    if chosen.get("wandb", False):
+        if importlib.util.find_spec("wandb") is None:
+            raise ConfigError("logger=wandb: the wandb package is not installed; pip install wandb "
+                              "(or choose logger=tensorboard / logger=csv)")
+        from lightning.pytorch.loggers import WandbLogger
+
+        loggers.append(WandbLogger(project=str(chosen.get("wandb_project", "dofnerf")), save_dir=str(run_dir),
+                                   name=str(run_dir.name)))
+    return loggers
 
 
 def build_trainer(cfg: DictConfig, run_dir: Path, curve: CurveCallback) -> L.Trainer:
@@ -75,11 +99,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path, curve: CurveCallback) -> L.Tra
         max_steps=int(train.steps),
         default_root_dir=str(run_dir),
         callbacks=callbacks,
-        logger=[
-            # one CSV folder per session (a resumed run must not overwrite the earlier session's log)
-            CSVLogger(str(run_dir), name="logs", version=f"csv-{len(list((run_dir / 'logs').glob('csv-*')))}"),
-            TensorBoardLogger(str(run_dir), name="logs", version="tb", default_hp_metric=False),
-        ],
+        logger=build_loggers(cfg, run_dir),
         plugins=[AtomicCheckpointIO()],
         enable_progress_bar=enable_bar,
         enable_model_summary=False,
