@@ -280,3 +280,25 @@ def test_undistortion_and_per_image_cameras(rendered, tmp_path):
     with pytest.warns(UserWarning, match="focal lengths differ"):
         scene = load_scene(tmp_path / "scene", layout="llff", holdout=4)
     assert scene.focal_px == pytest.approx(float(np.median(focal)))
+
+
+def test_camera_mode_auto_reads_exif_focal_lengths(tmp_path):
+    from PIL import Image
+
+    from dofnerf.data.colmap import choose_camera_mode, exif_focal_lengths
+
+    def photo(name: str, focal_mm):
+        exif = Image.Exif()
+        if focal_mm is not None:
+            exif[0x920A] = focal_mm
+        Image.fromarray(np.zeros((8, 8, 3), np.uint8)).save(tmp_path / name, exif=exif.tobytes())
+        return tmp_path / name
+
+    same = [photo("a.jpg", 4.5), photo("b.jpg", 4.5), photo("c.jpg", None)]
+    assert exif_focal_lengths(same) == [4.5, 4.5, None]
+    assert choose_camera_mode("auto", same) == "single"
+    zoomed = same + [photo("d.jpg", 6.0)]
+    assert choose_camera_mode("auto", zoomed) == "per_image"
+    assert choose_camera_mode("single", zoomed) == "single"
+    with pytest.raises(DataError, match="camera_mode='rig'"):
+        choose_camera_mode("rig", same)
