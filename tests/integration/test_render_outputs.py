@@ -35,7 +35,7 @@ def _render(run_dir: Path, out: Path, *overrides: str) -> Path:
 def test_spiral_video_and_camera_path_round_trip(run_dir, tmp_path):
     out = _render(run_dir, tmp_path / "spiral", "path=spiral", "frames=4")
     assert (out / "path_aif.mp4").stat().st_size > 0 and (out / "path_dof.mp4").stat().st_size > 0
-    assert iio.imread(out / "path_aif.mp4").shape[0] == 4
+    assert len(list(iio.imiter(out / "path_aif.mp4"))) == 4
     path = json.loads((out / "camera_path.json").read_text())
     assert len(path["poses"]) == 4
     again = _render(run_dir, tmp_path / "again", "path=camera_path", f"camera_path={out / 'camera_path.json'}")
