@@ -33,8 +33,9 @@ from typing import Callable, Optional, Sequence
 
 import numpy as np
 
-from dofnerf.data.layout import IMAGES_FOLDER, KIND_ALL_IN_FOCUS, KINDS, POSES_BOUNDS_FILE, SPARSE_POINTS_FILE
+from dofnerf.data.layout import IMAGES_FOLDER, KIND_ALL_IN_FOCUS, POSES_BOUNDS_FILE, SPARSE_POINTS_FILE
 from dofnerf.data.llff_format import encode_poses_bounds
+from dofnerf.data.video import extract_video_frames
 from dofnerf.errors import DataError
 from dofnerf.io import atomic_path, list_images, read_image
 
@@ -335,8 +336,6 @@ def run_colmap(
         DataError with what to try: too few images, no model, too few registered images.
     """
     import pycolmap  # imported when a reconstruction runs: its native library loads in seconds
-
-    from dofnerf.data.video import extract_video_frames
 
     start = time.perf_counter()
     images, out = Path(images), Path(out)

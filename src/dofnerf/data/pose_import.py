@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import math
 import os
+import time
 from pathlib import Path
 from typing import Any, Callable, Optional
 
@@ -92,8 +93,6 @@ def import_colmap_model(
         images: the model's image folder; copied (undistorted when the cameras have distortion and
             ``undistort``) into ``out/images``. Without it only the poses and points are written.
     """
-    import time
-
     start = time.perf_counter()
     model, out = Path(model), Path(out)
     rec = read_model(model)
@@ -289,8 +288,6 @@ def import_transforms(
     Args:
         near, far: depth bounds (the poses' units) for every image; default: from ``ply_file_path``.
     """
-    import time
-
     start = time.perf_counter()
     transforms, out = Path(transforms), Path(out)
     parsed = parse_transforms(transforms)
