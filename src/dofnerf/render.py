@@ -96,8 +96,8 @@ def resolve_lens(cfg: DictConfig, module, scene) -> tuple[float, float]:
             raise ConfigError(f"lens_of={lens_of!r}: expected a training image index, one of {train}")
     if module.lens is not None:
         ids = scene.train_ids if lens_of is None else torch.tensor([int(lens_of)])
-        learned_K = float(module.lens.K(ids).mean())
-        learned_focus = float(module.lens.focus_disparity(ids).mean())
+        learned_K = float(module.lens.K(ids).detach().mean())
+        learned_focus = float(module.lens.focus_disparity(ids).detach().mean())
     if cfg.aperture_K is not None:
         if float(cfg.aperture_K) < 0:
             raise ConfigError(f"aperture_K={cfg.aperture_K}: expected a non-negative number")
