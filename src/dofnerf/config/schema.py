@@ -34,8 +34,18 @@ class DataConfig:
     """folder that holds the scenes (kind folder), or the scene folder itself (kind path); unused for built-in scenes"""
     layout: str = "triplet"
     """triplet (``images_<factor>/{f11,f4_obj,f4_bak}``) | llff (one ``images_<factor>/`` folder)"""
-    factor: int = 1
-    """image downsampling factor: reads ``images_<factor>/``"""
+    factor: Any = 1
+    """image downsampling factor: reads ``images_<factor>/``; ``auto`` (data=path): the smallest integer
+    factor whose decoded images fit ``max_image_memory_mb``"""
+    max_image_memory_mb: float = 2048.0
+    """factor=auto: memory budget (MiB) of the decoded float32 images (every image set the loader holds)"""
+    photos_sharp: bool = True
+    """whether the held-out photos are sharp references (false for shallow-DoF photos: metrics.json then
+    says so and adds a refocused score)"""
+    aif_folder: Optional[str] = None
+    """a folder (relative to root, or absolute) of all-in-focus photos, one per pose (llff layout)"""
+    sharp_every: Optional[int] = None
+    """k: every k-th photo (index % k == 0) is sharp and held out (Deblur-NeRF's split; sets holdout)"""
     holdout: int = 8
     """every holdout-th image (index % holdout == 0) is a test view"""
     train_mix: str = "alternate"
@@ -267,6 +277,22 @@ class TrainerConfig:
 
 
 @dataclass
+class LoggerConfig:
+    """The ``logger`` group: where training logs go (csv | tensorboard | wandb)."""
+
+    csv: bool = True
+    """CSV metrics (<run>/logs/csv-N/metrics.csv)"""
+    tensorboard: bool = True
+    """TensorBoard (<run>/logs/tb)"""
+    wandb: bool = False
+    """Weights & Biases (needs the wandb package)"""
+    preview_images: bool = True
+    """TensorBoard / W&B: the preview strip at every curve point"""
+    wandb_project: str = "dofnerf"
+    """W&B project name"""
+
+
+@dataclass
 class RunConfig:
     """The root of ``dofnerf-train``'s config (``conf/train.yaml`` extends it)."""
 
@@ -283,6 +309,7 @@ class RunConfig:
     checkpoint: CheckpointConfig = field(default_factory=CheckpointConfig)
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
     seed: int = 0
     """seed of the model initialisation, the samplers and every step's random draws"""
     output_root: str = "runs"
@@ -392,7 +419,21 @@ class RenderAppConfig:
     out: Optional[str] = None
     """output folder; null = <run_dir>/render"""
     path: str = "test"
-    """test: the test views | spiral: a spiral around the mean pose | train: the training views"""
+    """test: the test views | spiral: a spiral around the mean pose | train: the training views | camera_path"""
+    camera_path: Optional[str] = None
+    """path=camera_path: JSON {"poses": [3x4 or 4x4 camera-to-world]} in poses_bounds.npy's frame (spiral writes one)"""
+    video: bool = True
+    """spiral / camera_path: also path_aif.<video_format> and path_dof.<video_format>"""
+    lens_of: Optional[int] = None
+    """a training image index: render with that image's learned lens (K and focus)"""
+    focus_at: Any = None
+    """x,y: focus each view on its pixel (x, y), read from the rendered depth"""
+    depth: str = "none"
+    """none | npy (float32, dataset units) | png16 (16-bit, scale in depth_scale.json): raw depth per view"""
+    point_cloud: bool = False
+    """points.ply: coloured points from the rendered depths, in poses_bounds.npy's frame"""
+    point_stride: int = 4
+    """point cloud: every point_stride-th pixel in x and y"""
     views: Optional[List[int]] = None
     """indices into the chosen path (null = all test views; for spiral, ``frames`` poses)"""
     frames: int = 30

@@ -8,7 +8,7 @@ from typing import Any, Mapping
 from omegaconf import DictConfig, OmegaConf
 
 from dofnerf.config.schema import BuiltinDataConfig, DataConfig, data_schema
-from dofnerf.data.llff import load_scene
+from dofnerf.data.llff import load_scene, resolve_factor
 from dofnerf.data.scene import SceneData
 from dofnerf.data.scenes.generate import builtin_scene_path
 from dofnerf.data.sparse import DEFAULT_COUNT, attach_sparse_points
@@ -33,6 +33,10 @@ def data_config(data: Mapping[str, Any]) -> DictConfig:
     return OmegaConf.merge(OmegaConf.structured(schema), {k: v for k, v in values.items() if k in known})
 
 
+#: data.max_image_memory_mb when a data config does not state it (MiB of decoded float32 images).
+DEFAULT_BUDGET_MB = 2048
+
+
 def scene_folder(data: Mapping[str, Any]) -> Path:
     """The folder of the configured scene; built-in scenes are generated into the cache once."""
     data = data_config(data)
@@ -51,7 +55,13 @@ def scene_folder(data: Mapping[str, Any]) -> Path:
             raise DataError(f"{folder}: scene folder not found (data.root={root}, data.scene={data.scene})")
         return folder
     if data.kind == "path":
-        folder = Path(str(data.root)).expanduser()
+        root = data.root
+        if root in (None, "", "???"):
+            raise ConfigError(
+                "data.root is not set: data=path needs the scene folder, e.g. dofnerf-train data=path "
+                "data.root=/path/to/scene (a folder with poses_bounds.npy and images/, as dofnerf-colmap writes)"
+            )
+        folder = Path(str(root)).expanduser()
         if not folder.is_dir():
             raise DataError(f"{folder}: scene folder not found (data.root)")
         return folder
@@ -66,8 +76,30 @@ def load_scene_from_config(data: Mapping[str, Any]) -> SceneData:
     count = int(data.get(SPARSE_POINTS_COUNT_KEY, DEFAULT_COUNT)) if not OmegaConf.is_config(data) else DEFAULT_COUNT
     data = data_config(data)
     folder = scene_folder(data)
-    scene = load_scene(folder, layout=str(data.layout), factor=int(data.factor), holdout=int(data.holdout),
-                       train_mix=str(data.train_mix), ndc=bool(data.ndc), name=str(data.scene))
+    layout = str(data.layout)
+    aif_folder = data.aif_folder
+    sharp_every = data.sharp_every
+    holdout = int(data.holdout)
+    if sharp_every is not None:
+        if aif_folder is not None:
+            raise ConfigError("data.aif_folder and data.sharp_every are two ways to give sharp references; set one")
+        holdout = int(sharp_every)  # the sharp images are the held-out views
+    factor = resolve_factor(folder, data.factor, layout, float(data.max_image_memory_mb), aif_folder)
+    if data.factor == "auto":
+        print(f"data.factor=auto: factor {factor} (images within data.max_image_memory_mb="
+              f"{data.max_image_memory_mb} MiB)")
+    scene = load_scene(
+        folder,
+        layout=layout,
+        factor=factor,
+        holdout=holdout,
+        train_mix=str(data.train_mix),
+        ndc=bool(data.ndc),
+        name=str(data.scene),
+        aif_folder=None if aif_folder is None else str(aif_folder),
+        sharp_every=None if sharp_every is None else int(sharp_every),
+        photos_sharp=bool(data.photos_sharp),
+    )
     # data.sparse_points: none | colmap (the folder's sparse_points.npz) | groundtruth (depth maps -> points)
     return attach_sparse_points(
         scene,
