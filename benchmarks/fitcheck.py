@@ -89,7 +89,7 @@ def make_optimizer(model: GridBackbone, lr_scale: float = 1.0) -> torch.optim.Op
     """The framework's optimiser for the backbone alone, every group at ``lr_scale`` times its default rate."""
     rates = {name: lr * lr_scale for name, lr in model.default_lrs().items()}
     train = TrainConfig(steps=1, pretrain_steps=0, group_lr=rates)
-    return build_optimizer(model, None, train, lens_lr=0.0)
+    return build_optimizer(model, None, train, lens_lr=0.0, lens_optimizer="adam")  # no lens: one Adam
 
 
 def held_out_psnr(model: GridBackbone, scene: FitScene) -> tuple[float, dict]:

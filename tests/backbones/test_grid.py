@@ -559,7 +559,8 @@ def test_tiny_grid_overfits_a_few_rays_in_400_steps(tmp_path):
                                                                       "resolutions": [17, 33], "density_features": 8,
                                                                       "appearance_features": 8, "hidden": 32})
     rates = {name: 3.0 * lr for name, lr in model.default_lrs().items()}
-    opt = build_optimizer(model, None, TrainConfig(steps=400, pretrain_steps=0, group_lr=rates), lens_lr=0.0)
+    opt = build_optimizer(model, None, TrainConfig(steps=400, pretrain_steps=0, group_lr=rates), lens_lr=0.0,
+                          lens_optimizer="adam")
     for step in range(400):
         model.on_train_step(step)
         out = model(rays, training=True)

@@ -17,6 +17,7 @@ from dofnerf.config import compose, config_hash, config_help, field_docs
 from dofnerf.config.schema import (
     BuiltinDataConfig,
     DataConfig,
+    PathDataConfig,
     DofMethodConfig,
     EvalAppConfig,
     LensConfig,
@@ -62,7 +63,8 @@ def test_config_hash_is_unchanged_by_the_schemas(overrides, expected):
 @pytest.mark.parametrize("overrides,types", [
     ([], {"data": BuiltinDataConfig, "method": DofMethodConfig, "backbone": NeRFConfig}),
     (["method=nerf", "backbone=grid", "data=path", "data.root=/x"],
-     {"data": DataConfig, "method": NerfMethodConfig, "backbone": GridConfig}),
+     {"data": PathDataConfig, "method": NerfMethodConfig, "backbone": GridConfig}),
+    (["data=triplet", "data.root=/x", "data.scene=y"], {"data": DataConfig}),
     (["method=dof_paper", "backbone=dsnerf"], {"method": DofMethodConfig, "backbone": DSNeRFConfig}),
 ])
 def test_every_group_is_typed(overrides, types):
@@ -102,7 +104,7 @@ def test_nullable_keys_take_null_and_numbers():
     assert cfg.lens.init_K is None and cfg.lens.init_focus_disparity == 0.25 and cfg.train.joint_lr is None
 
 
-@pytest.mark.parametrize("schema", [RunConfig, LensConfig, TrainConfig, DofMethodConfig, BuiltinDataConfig,
+@pytest.mark.parametrize("schema", [RunConfig, LensConfig, TrainConfig, DofMethodConfig, BuiltinDataConfig, PathDataConfig,
                                     NeRFConfig, GridConfig, DSNeRFConfig, EvalAppConfig, RenderAppConfig,
                                     SceneAppConfig])
 def test_every_field_is_documented(schema):

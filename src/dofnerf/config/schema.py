@@ -37,6 +37,21 @@ class DataConfig:
     factor: Any = 1
     """image downsampling factor: reads ``images_<factor>/``; ``auto`` (data=path): the smallest integer
     factor whose decoded images fit ``max_image_memory_mb``"""
+    holdout: int = 8
+    """every holdout-th image (index % holdout == 0) is a test view"""
+    train_mix: str = "alternate"
+    """training images: alternate (f4_bak odd / f4_obj even) | f4_obj | f4_bak | f11"""
+    ndc: bool = True
+    """rays in normalised device coordinates (forward-facing scenes)"""
+    sparse_points: Optional[str] = "none"
+    """DS-NeRF sparse depth: none (or null) | colmap (``sparse_points.npz`` from dofnerf-colmap) | groundtruth (from ``depth/``)"""
+
+
+@dataclass
+class PathDataConfig(DataConfig):
+    """``data=path``: one scene folder given directly (e.g. dofnerf-colmap's output), with the options of
+    users' photos: the image memory budget and what the held-out views are scored against."""
+
     max_image_memory_mb: float = 2048.0
     """factor=auto: memory budget (MiB) of the decoded float32 images (every image set the loader holds)"""
     photos_sharp: bool = True
@@ -46,14 +61,6 @@ class DataConfig:
     """a folder (relative to root, or absolute) of all-in-focus photos, one per pose (llff layout)"""
     sharp_every: Optional[int] = None
     """k: every k-th photo (index % k == 0) is sharp and held out (Deblur-NeRF's split; sets holdout)"""
-    holdout: int = 8
-    """every holdout-th image (index % holdout == 0) is a test view"""
-    train_mix: str = "alternate"
-    """training images: alternate (f4_bak odd / f4_obj even) | f4_obj | f4_bak | f11"""
-    ndc: bool = True
-    """rays in normalised device coordinates (forward-facing scenes)"""
-    sparse_points: Optional[str] = "none"
-    """DS-NeRF sparse depth: none (or null) | colmap (``sparse_points.npz`` from dofnerf-colmap) | groundtruth (from ``depth/``)"""
 
 
 @dataclass
@@ -310,6 +317,7 @@ class RunConfig:
     watchdog: WatchdogConfig = field(default_factory=WatchdogConfig)
     trainer: TrainerConfig = field(default_factory=TrainerConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
+    """the ``logger`` group: csv | tensorboard (CSV + TensorBoard, the default) | wandb; not part of a run's identity"""
     seed: int = 0
     """seed of the model initialisation, the samplers and every step's random draws"""
     output_root: str = "runs"
@@ -358,7 +366,8 @@ def method_schema(method: Any) -> type:
 
 def data_schema(data: Any) -> type:
     """The schema of a ``data`` node: :class:`BuiltinDataConfig` for a built-in scene."""
-    return BuiltinDataConfig if data.get("kind") == "builtin" else DataConfig
+    kind = data.get("kind")
+    return BuiltinDataConfig if kind == "builtin" else PathDataConfig if kind == "path" else DataConfig
 
 
 def typed(node: Any, schema: type, *, lenient: bool = False) -> Any:

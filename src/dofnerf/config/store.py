@@ -17,6 +17,7 @@ from hydra.core.config_store import ConfigStore
 from dofnerf.config.schema import (
     BuiltinDataConfig,
     DataConfig,
+    PathDataConfig,
     DofMethodConfig,
     EvalAppConfig,
     NerfMethodConfig,
@@ -33,6 +34,7 @@ SCHEMAS = (
     (None, "base_scene", SceneAppConfig),
     ("schema/data", "builtin", BuiltinDataConfig),
     ("schema/data", "folder", DataConfig),
+    ("schema/data", "path", PathDataConfig),
     ("schema/method", "dof", DofMethodConfig),
     ("schema/method", "nerf", NerfMethodConfig),
 )

@@ -7,7 +7,7 @@ from typing import Any, Mapping
 
 from omegaconf import DictConfig, OmegaConf
 
-from dofnerf.config.schema import BuiltinDataConfig, DataConfig, data_schema
+from dofnerf.config.schema import BuiltinDataConfig, DataConfig, PathDataConfig, data_schema
 from dofnerf.data.llff import load_scene, resolve_factor
 from dofnerf.data.scene import SceneData
 from dofnerf.data.scenes.generate import builtin_scene_path
@@ -17,6 +17,8 @@ from dofnerf.errors import ConfigError, DataError
 #: The key of a plain ``data`` mapping (not a config key) that sets how many ground-truth sparse
 #: points are sampled (default :data:`dofnerf.data.sparse.DEFAULT_COUNT`).
 SPARSE_POINTS_COUNT_KEY = "sparse_points_count"
+#: The data=path options' defaults (other kinds have none of these keys).
+PATH_DEFAULTS = PathDataConfig()
 #: Seed of the ground-truth sparse points of a folder scene (a built-in scene uses its scene_seed).
 FOLDER_SPARSE_POINTS_SEED = 0
 
@@ -25,7 +27,7 @@ def data_config(data: Mapping[str, Any]) -> DictConfig:
     """``data`` as a typed config node: a composed node as it is; a plain mapping (or a saved run's
     node) merged onto its schema (:func:`dofnerf.config.schema.data_schema`), whose defaults fill what
     it leaves out. Keys the schema does not know are dropped."""
-    if OmegaConf.is_config(data) and OmegaConf.get_type(data) in (DataConfig, BuiltinDataConfig):
+    if OmegaConf.is_config(data) and OmegaConf.get_type(data) in (DataConfig, BuiltinDataConfig, PathDataConfig):
         return data
     schema = data_schema(data)
     values = OmegaConf.to_container(data, resolve=False) if OmegaConf.is_config(data) else dict(data)
@@ -77,17 +79,18 @@ def load_scene_from_config(data: Mapping[str, Any]) -> SceneData:
     data = data_config(data)
     folder = scene_folder(data)
     layout = str(data.layout)
-    aif_folder = data.aif_folder
-    sharp_every = data.sharp_every
+    # the sharp-reference and memory options exist for data=path (PathDataConfig); other kinds: its defaults
+    aif_folder = data.get("aif_folder", PATH_DEFAULTS.aif_folder)
+    sharp_every = data.get("sharp_every", PATH_DEFAULTS.sharp_every)
     holdout = int(data.holdout)
     if sharp_every is not None:
         if aif_folder is not None:
             raise ConfigError("data.aif_folder and data.sharp_every are two ways to give sharp references; set one")
         holdout = int(sharp_every)  # the sharp images are the held-out views
-    factor = resolve_factor(folder, data.factor, layout, float(data.max_image_memory_mb), aif_folder)
+    budget_mb = float(data.get("max_image_memory_mb", PATH_DEFAULTS.max_image_memory_mb))
+    factor = resolve_factor(folder, data.factor, layout, budget_mb, aif_folder)
     if data.factor == "auto":
-        print(f"data.factor=auto: factor {factor} (images within data.max_image_memory_mb="
-              f"{data.max_image_memory_mb} MiB)")
+        print(f"data.factor=auto: factor {factor} (images within data.max_image_memory_mb={budget_mb:g} MiB)")
     scene = load_scene(
         folder,
         layout=layout,
@@ -98,7 +101,7 @@ def load_scene_from_config(data: Mapping[str, Any]) -> SceneData:
         name=str(data.scene),
         aif_folder=None if aif_folder is None else str(aif_folder),
         sharp_every=None if sharp_every is None else int(sharp_every),
-        photos_sharp=bool(data.photos_sharp),
+        photos_sharp=bool(data.get("photos_sharp", PATH_DEFAULTS.photos_sharp)),
     )
     # data.sparse_points: none | colmap (the folder's sparse_points.npz) | groundtruth (depth maps -> points)
     return attach_sparse_points(

@@ -1,7 +1,7 @@
 # One scene folder given directly: data=path data.root=/path/to/scene (for example dofnerf-colmap's output).
-# Keys, types and defaults: dofnerf.config.schema.DataConfig.
+# Keys, types and defaults: dofnerf.config.schema.PathDataConfig.
 defaults:
-  - /schema/data/folder@_here_
+  - /schema/data/path@_here_
   - _self_
 kind: path
 scene: custom        # a name for run folders and reports
