@@ -158,8 +158,8 @@ NUMERIC_KEYS = {
     "method.gamma": ("float", False, False),
     "method.in_focus_radius_px": ("float", True, False),
     "lens.lr": ("float", False, False),
-    "lens.init_K": ("float", True, False),
-    "lens.init_focus_disparity": ("float", False, False),
+    "lens.init_K": ("float", True, True),  # null: the released constant
+    "lens.init_focus_disparity": ("float", False, True),  # null: the released constant
 }
 
 VALUES = st.one_of(
