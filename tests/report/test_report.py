@@ -141,7 +141,9 @@ TABLES_CANDIDATES = (REPO / "shared" / "paper" / "tables.csv", REPO.parent / "sh
 
 
 def authoritative_tables() -> Path:
-    """The authoritative tables file; fails (never skips) when it cannot be found, naming where it looked."""
+    """The authoritative tables file. A ``$DOFNERF_PAPER_TABLES`` that names no file fails; without the
+    variable and without a ``shared/`` folder in or beside the checkout (a clean clone elsewhere) the
+    comparison is skipped with a reason that names where it looked (reported, never a silent pass)."""
     if os.environ.get(TABLES_ENV):
         path = Path(os.environ[TABLES_ENV])
         assert path.is_file(), f"${TABLES_ENV}={path}: not a file"
@@ -149,8 +151,8 @@ def authoritative_tables() -> Path:
     for path in TABLES_CANDIDATES:
         if path.is_file():
             return path
-    pytest.fail(f"the authoritative paper tables are missing: looked for {', '.join(map(str, TABLES_CANDIDATES))}; "
-                f"set ${TABLES_ENV} to the file")
+    pytest.skip(f"the authoritative paper tables are not on this machine: looked for "
+                f"{', '.join(map(str, TABLES_CANDIDATES))}; set ${TABLES_ENV} to the file to compare")
 
 
 def test_reference_equals_the_authoritative_tables():
