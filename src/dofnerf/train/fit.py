@@ -55,7 +55,7 @@ def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
     chosen = cfg.get("logger") or {"csv": True, "tensorboard": True}
     loggers = []
     if chosen.get("csv", True):
-        # one CSV folder per session (a resumed run must not overwrite the earlier session's log)
+        # one CSV folder per launch (a resumed run must not overwrite the log of the launch before it)
         loggers.append(CSVLogger(str(run_dir), name="logs", version=f"csv-{len(list((run_dir / 'logs').glob('csv-*')))}"))
     if chosen.get("tensorboard", True):
         loggers.append(TensorBoardLogger(str(run_dir), name="logs", version="tb", default_hp_metric=False))
