@@ -32,7 +32,6 @@ from __future__ import annotations
 import argparse
 import datetime as _dt
 import math
-import platform
 import statistics
 import sys
 import time
@@ -46,6 +45,7 @@ from benchmarks.bench_scenes import bench_scene, scene_overrides
 from dofnerf.io import atomic_write_json, atomic_write_text
 from dofnerf.ops.scatter import scatter_defocus, scatter_defocus_simple
 from dofnerf.ops.scatter_reference import scatter_defocus_reference
+from dofnerf.runs.machine import cpu_model, peak_memory_mb
 
 #: Version of the gpu_check.json layout.
 SCHEMA_VERSION = 1
@@ -226,11 +226,7 @@ def reset_peak(device: str) -> None:
 
 def peak_mb(device: str) -> float:
     """CUDA: largest allocation since the last reset (MiB); CPU: the process's peak resident set (MiB)."""
-    if device.startswith("cuda"):
-        return torch.cuda.max_memory_allocated() / 2**20
-    import resource
-
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return peak_memory_mb(torch.device(device))
 
 
 def _train(out: Path, overrides: list[str]) -> dict:
@@ -309,15 +305,7 @@ def step_amp(device: str, cfg: dict, log: Callable[[str], None], out: Path) -> d
 
 # ---------------------------------------------------------------------------------------------- driver
 def machine_facts(device: str) -> dict:
-    cpu = platform.processor() or platform.machine()
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    facts = dict(torch=torch.__version__, cuda=torch.version.cuda, cpu=cpu, threads=torch.get_num_threads(),
+    facts = dict(torch=torch.__version__, cuda=torch.version.cuda, cpu=cpu_model(), threads=torch.get_num_threads(),
                  device=device, gpu=torch.cuda.get_device_name(0) if device.startswith("cuda") else None)
     return facts
 

@@ -105,14 +105,13 @@ def row_from_metrics(metrics: dict, *, backbone: str, method: str, width: int, h
     """One table row from a run's metrics.json content."""
     t = metrics.get("timing_ms") or {}
     final = (metrics.get("metrics") or {}).get("psnr")
-    lens_ms = t.get("lens_search_ms")
     return dict(
         backbone=backbone, method=method, width=width, height=height, pixels=width * height, views=views,
         steps=metrics.get("steps"), psnr=final, train_seconds=metrics.get("train_seconds"),
         pretrain_ms_per_step=t.get("pretrain_step_ms"), joint_ms_per_step=t.get("joint_step_ms"),
         seconds_to_plateau=seconds_to_within(metrics.get("curve") or [], final),
         peak_memory_mb=metrics.get("peak_memory_mb"),
-        lens_search_seconds=None if lens_ms is None else lens_ms / 1e3,
+        lens_search_seconds=metrics.get("lens_search_seconds"),
         render_seconds_per_image=metrics.get("render_seconds_per_image"),
         scatter_overhead_ratio=t.get("scatter_overhead_ratio"), device=metrics.get("device"),
         run_dir=(metrics.get("identity") or {}).get("run_dir"),

@@ -17,7 +17,7 @@ from typing import Any, Callable, Iterator
 import imageio.v3 as iio
 import numpy as np
 
-from dofnerf.errors import DataError
+from dofnerf.errors import DataError, DofnerfError
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".tif", ".tiff", ".bmp", ".webp", ".exr")
 
@@ -62,6 +62,26 @@ def atomic_write_json(target: str | os.PathLike, obj: Any) -> Path:
     """Write JSON (NaN/inf are written as null so the file stays valid JSON)."""
     text = json.dumps(_finite_or_none(obj), indent=2, sort_keys=False)
     return atomic_write_text(target, text + "\n")
+
+
+def read_user_json(path: str | os.PathLike, what: str, error: type[DofnerfError] = DataError, key: str = "") -> Any:
+    """Parse a JSON file the user handed in; any failure is one ``error`` naming the file.
+
+    ``what`` says what the file should hold (``"a transforms.json"``, ``"a camera path"``) and ends the
+    message; ``key`` (a config key such as ``"camera_path"``) is named before the path when the file came
+    from one. Unreadable files, non-UTF-8 bytes and invalid JSON (with line and column) are all reported
+    this way, never as a traceback.
+    """
+    path = Path(path)
+    where = f"{key}={path}" if key else str(path)
+    try:
+        return json.loads(path.read_text(encoding="utf-8"))
+    except OSError as exc:
+        raise error(f"{where}: cannot read ({exc.strerror or exc}); expected {what}") from None
+    except UnicodeDecodeError as exc:
+        raise error(f"{where}: not UTF-8 text ({exc.reason}); expected {what}") from None
+    except json.JSONDecodeError as exc:
+        raise error(f"{where}: invalid JSON at line {exc.lineno} column {exc.colno} ({exc.msg}); expected {what}") from None
 
 
 def _finite_or_none(obj: Any) -> Any:

@@ -25,7 +25,6 @@ JSON ``{"poses": [...]}`` of 3 x 4 (or 4 x 4) camera-to-world matrices in the fr
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Optional
@@ -47,7 +46,7 @@ from dofnerf.dof.units import (
     disparity_to_dataset,
 )
 from dofnerf.errors import ConfigError
-from dofnerf.io import atomic_write, atomic_write_json, to_uint8, write_ply, write_png
+from dofnerf.io import atomic_write, atomic_write_json, read_user_json, to_uint8, write_ply, write_png
 from dofnerf.ops.camera_paths import spiral_path
 from dofnerf.runs.evaluate import render_image
 from dofnerf.runs.load import load_run
@@ -159,12 +158,7 @@ DEPTH_FORMATS = ("none", "npy", "png16")
 
 def read_camera_path(path: Path) -> np.ndarray:
     """(N, 3, 4) camera-to-world poses from a camera-path JSON (``{"poses": [...]}`` or a bare list)."""
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as exc:
-        raise ConfigError(f"camera_path={path}: cannot read ({exc.strerror})") from None
-    except json.JSONDecodeError as exc:
-        raise ConfigError(f"camera_path={path}: invalid JSON at line {exc.lineno} column {exc.colno} ({exc.msg})") from None
+    data = read_user_json(path, "a camera path ({\"poses\": [...]})", ConfigError, key="camera_path")
     poses = data.get("poses") if isinstance(data, dict) else data
     try:
         array = np.asarray(poses, dtype=np.float64)

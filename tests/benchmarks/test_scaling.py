@@ -40,7 +40,7 @@ def test_fit_exponent_recovers_power_laws():
 def test_row_from_metrics_reads_every_cost():
     metrics = {"steps": 10, "train_seconds": 5.0, "metrics": {"psnr": 20.0}, "peak_memory_mb": 900.0,
                "render_seconds_per_image": 0.5, "device": "cpu",
-               "timing_ms": {"pretrain_step_ms": 30.0, "joint_step_ms": 40.0, "lens_search_ms": 1500.0},
+               "timing_ms": {"pretrain_step_ms": 30.0, "joint_step_ms": 40.0}, "lens_search_seconds": 1.5,
                "curve": [{"wall_seconds": 1.0, "psnr": 15.0}, {"wall_seconds": 3.0, "psnr": 19.9}]}
     row = scaling.row_from_metrics(metrics, backbone="grid", method="dof", width=128, height=96, views=24)
     assert row["pixels"] == 128 * 96 and row["lens_search_seconds"] == 1.5 and row["seconds_to_plateau"] == 3.0
@@ -109,7 +109,7 @@ def test_collect_only_tabulates_finished_runs_and_lists_the_rest(tmp_path):
     run.mkdir(parents=True)
     (run / "metrics.json").write_text(json.dumps({
         "steps": 12, "metrics": {"psnr": 12.0}, "peak_memory_mb": 900.0, "render_seconds_per_image": 0.1,
-        "timing_ms": {"pretrain_step_ms": 30.0, "joint_step_ms": 40.0, "lens_search_ms": 500.0},
+        "timing_ms": {"pretrain_step_ms": 30.0, "joint_step_ms": 40.0}, "lens_search_seconds": 0.5,
         "curve": [{"wall_seconds": 1.0, "psnr": 12.0}], "device": "cpu"}))
     assert scaling.main(["--quick", "--pairs", "grid/dof", "--collect-only", "--out", str(out)]) == 0
     result = json.loads((out / "scaling.json").read_text())

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import shutil
 from pathlib import Path
 
@@ -178,7 +179,7 @@ def test_bad_layout_and_mix(scene_dir, kwargs, match):
 def test_bad_lens_truth_json(tmp_path):
     write_scene(tmp_path / "s", n=3, lens_truth=True)
     (tmp_path / "s" / "lens_truth.json").write_text("{broken")
-    _expect(tmp_path / "s", r"lens_truth\.json: cannot read", holdout=2)
+    _expect(tmp_path / "s", r"lens_truth\.json: invalid JSON at line 1 column 2", holdout=2)
 
 
 def test_bad_depth_count(tmp_path):
@@ -256,3 +257,21 @@ def test_fuzz_poses_bounds_only_data_error(fuzz_root, array, ndc, recenter):
     # a scene that loads must be usable: finite poses, positive bounds
     assert np.isfinite(scene.poses.numpy()).all() and 0 < scene.near < scene.far
     assert np.isfinite(scene.scale) and scene.scale > 0
+
+
+@pytest.mark.parametrize("content,match", [
+    (None, r"cannot read .*; expected a thing"),
+    (b"\xff\xfe{", r"not UTF-8 text .*; expected a thing"),
+    (b'{"a": 1,\n  oops}', r"invalid JSON at line 2 column 3 .*; expected a thing"),
+])
+def test_read_user_json_names_the_file(tmp_path, content, match):
+    from dofnerf.errors import ConfigError
+    from dofnerf.io import read_user_json
+
+    path = tmp_path / "user.json"
+    if content is not None:
+        path.write_bytes(content)
+    with pytest.raises(DataError, match=rf"^{re.escape(str(path))}: {match}"):
+        read_user_json(path, "a thing")
+    with pytest.raises(ConfigError, match=rf"^camera_path={re.escape(str(path))}: "):
+        read_user_json(path, "a thing", ConfigError, key="camera_path")

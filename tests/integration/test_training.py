@@ -50,7 +50,8 @@ def test_smoke_run_through_both_phases_writes_metrics(tmp_path):
     # both phases ran: pretrain and joint timings, the scatter ran in the joint phase
     timing = metrics["timing_ms"]
     assert timing["pretrain_step_ms"] > 0 and timing["joint_step_ms"] > 0
-    assert timing["lens_search_ms"] > 0  # the lens search at the phase switch is timed once
+    assert metrics["lens_search_seconds"] > 0  # the lens search at the phase switch is timed once
+    assert "lens_search_ms" not in timing  # ... and recorded in one place
     assert metrics["lens"]["summary"]["scatter_steps"] + metrics["lens"]["summary"]["scatter_skipped_in_focus"] == 6
     # all-in-focus scores of every test view
     assert len(metrics["views"]) >= 1

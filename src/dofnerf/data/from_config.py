@@ -35,8 +35,29 @@ def data_config(data: Mapping[str, Any]) -> DictConfig:
     return OmegaConf.merge(OmegaConf.structured(schema), {k: v for k, v in values.items() if k in known})
 
 
-#: data.max_image_memory_mb when a data config does not state it (MiB of decoded float32 images).
-DEFAULT_BUDGET_MB = 2048
+#: What ``data.root`` must point at, per data kind (the end of the "data.root is not set" message).
+ROOT_HINTS = {
+    "folder": "point it at the folder that holds your scenes (data.root=/path/to/dataset, "
+              "or export DOFNERF_DATA=/path/to/dataset)",
+    "path": "data=path needs the scene folder, e.g. dofnerf-train data=path data.root=/path/to/scene "
+            "(a folder with poses_bounds.npy and images/, as dofnerf-colmap writes)",
+}
+
+
+def _existing_folder(data: DictConfig) -> Path:
+    """``data.root`` (joined with ``data.scene`` for data=folder) as an existing folder, or one clear error."""
+    root = data.root
+    if root in (None, "", "???"):
+        raise ConfigError(f"data.root is not set: {ROOT_HINTS[data.kind]}")
+    folder = Path(str(root)).expanduser()
+    if data.kind == "folder":
+        folder = folder / str(data.scene)
+        where = f"data.root={root}, data.scene={data.scene}"
+    else:
+        where = "data.root"
+    if not folder.is_dir():
+        raise DataError(f"{folder}: scene folder not found ({where})")
+    return folder
 
 
 def scene_folder(data: Mapping[str, Any]) -> Path:
@@ -45,28 +66,8 @@ def scene_folder(data: Mapping[str, Any]) -> Path:
     if data.kind == "builtin":
         return Path(builtin_scene_path(str(data.scene), width=int(data.width), height=int(data.height),
                                        num_views=int(data.num_views), seed=int(data.scene_seed)))
-    if data.kind == "folder":
-        root = data.root
-        if root in (None, "", "???"):
-            raise ConfigError(
-                "data.root is not set: point it at the folder that holds your scenes "
-                "(data.root=/path/to/dataset, or export DOFNERF_DATA=/path/to/dataset)"
-            )
-        folder = Path(str(root)).expanduser() / str(data.scene)
-        if not folder.is_dir():
-            raise DataError(f"{folder}: scene folder not found (data.root={root}, data.scene={data.scene})")
-        return folder
-    if data.kind == "path":
-        root = data.root
-        if root in (None, "", "???"):
-            raise ConfigError(
-                "data.root is not set: data=path needs the scene folder, e.g. dofnerf-train data=path "
-                "data.root=/path/to/scene (a folder with poses_bounds.npy and images/, as dofnerf-colmap writes)"
-            )
-        folder = Path(str(root)).expanduser()
-        if not folder.is_dir():
-            raise DataError(f"{folder}: scene folder not found (data.root)")
-        return folder
+    if data.kind in ROOT_HINTS:
+        return _existing_folder(data)
     raise ConfigError(f"data.kind={data.kind!r}: expected builtin, folder or path")
 
 

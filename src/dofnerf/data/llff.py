@@ -33,7 +33,6 @@ images go to a cache folder (``$DOFNERF_CACHE`` or ``~/.cache/dofnerf/resized``)
 from __future__ import annotations
 
 import hashlib
-import json
 import os
 import shutil
 import stat
@@ -62,7 +61,7 @@ from dofnerf.data.llff_format import POSES_BOUNDS_COLUMNS, decode_poses_bounds
 from dofnerf.data.scene import LensTruth, SceneData
 from dofnerf.dof.units import K_from_dataset, disparity_from_dataset
 from dofnerf.errors import DataError
-from dofnerf.io import list_images, read_image, write_png
+from dofnerf.io import list_images, read_image, read_user_json, write_png
 
 NDC_NEAR_WORKING = 1.0
 """NDC near plane in working units after the LLFF rescaling (content starts at 1 / bd_factor > 1)."""
@@ -405,10 +404,7 @@ def read_lens_truth(path: Path, num_poses: int) -> list[dict[str, LensTruth]]:
     Lens fields: ``K_px_per_disparity`` and ``focus_disparity``; when missing they are derived from
     ``focal_px``, ``aperture_diameter`` (K = focal_px * D / 2) and ``focus_distance`` (1 / distance).
     """
-    try:
-        raw = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise DataError(f"{path}: cannot read ({type(exc).__name__}: {exc}); expected JSON with per-image lens values") from None
+    raw = read_user_json(path, "JSON with per-image lens values")
     items = raw.get("images", raw.get("lens", None)) if isinstance(raw, dict) else raw
     if not isinstance(items, list):
         raise DataError(f"{path}: expected a list of per-image entries (or {{'images': [...]}})")

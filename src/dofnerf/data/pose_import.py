@@ -18,7 +18,6 @@ Every check runs before anything is written; the input files are only read.
 
 from __future__ import annotations
 
-import json
 import math
 import os
 import time
@@ -41,7 +40,7 @@ from dofnerf.data.colmap import (
     write_llff_scene,
 )
 from dofnerf.errors import DataError
-from dofnerf.io import read_image, read_ply
+from dofnerf.io import read_image, read_ply, read_user_json
 
 #: Largest |R^T R - I| entry accepted for a transforms.json rotation (after removing a uniform scale).
 ROTATION_TOLERANCE = 1e-4
@@ -161,12 +160,7 @@ def parse_transforms(path: Path) -> dict:
     ``distortion`` (bool); DataError naming the file and key for every malformed case."""
     if not path.is_file():
         raise DataError(f"transforms={path}: file not found")
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise DataError(f"{path}: not UTF-8 text ({exc.reason}); expected a transforms.json") from None
-    except json.JSONDecodeError as exc:
-        raise DataError(f"{path}: invalid JSON at line {exc.lineno} column {exc.colno} ({exc.msg})") from None
+    data = read_user_json(path, "a transforms.json")
     if not isinstance(data, dict):
         raise DataError(f"{path}: holds a {type(data).__name__}; expected an object with a 'frames' list")
     frames = data.get("frames")

@@ -263,7 +263,11 @@ def estimate_lenses(
             reference[i] = table[0, 0]
         totals, best_rung, worse = [], 0, 0
         for rung in range(K_c.numel()):
-            tables, rung_scores = _rung_scores(evidence, searched, K_c[rung : rung + 1], F_c, reference, gamma, score)
+            if rung == 0:  # K = 0 for every focus candidate: the reference itself, not scored again
+                tables = {i: reference[i].expand(1, F_c[i].numel(), -1) for i in searched}
+                rung_scores = {i: image_scores(tables[i], reference[i], score) for i in searched}
+            else:
+                tables, rung_scores = _rung_scores(evidence, searched, K_c[rung : rung + 1], F_c, reference, gamma, score)
             for i in searched:
                 per_patch[i].append(tables[i][0])
                 scores[i].append(rung_scores[i][0])

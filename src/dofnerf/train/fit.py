@@ -45,27 +45,27 @@ def curve_callback(cfg: DictConfig, run_dir: Path) -> CurveCallback:
         num_views=int(cfg.eval.curve_views),
         chunk=int(cfg.eval.chunk_rays),
         preview_dir=run_dir / "previews",
-        preview_to_loggers=bool((cfg.get("logger") or {}).get("preview_images", False)),
+        preview_to_loggers=bool(cfg.logger.preview_images),
     )
 
 
 def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
     """The loggers of the ``logger`` config group (default: CSV and TensorBoard); ConfigError when W&B
     is selected but not installed."""
-    chosen = cfg.get("logger") or {"csv": True, "tensorboard": True}
+    chosen = cfg.logger  # typed (LoggerConfig): every key has its one default there
     loggers = []
-    if chosen.get("csv", True):
+    if chosen.csv:
         # one CSV folder per launch (a resumed run must not overwrite the log of the launch before it)
         loggers.append(CSVLogger(str(run_dir), name="logs", version=f"csv-{len(list((run_dir / 'logs').glob('csv-*')))}"))
-    if chosen.get("tensorboard", True):
+    if chosen.tensorboard:
         loggers.append(TensorBoardLogger(str(run_dir), name="logs", version="tb", default_hp_metric=False))
-    if chosen.get("wandb", False):
+    if chosen.wandb:
         if importlib.util.find_spec("wandb") is None:
             raise ConfigError("logger=wandb: the wandb package is not installed; pip install wandb "
                               "(or choose logger=tensorboard / logger=csv)")
         from lightning.pytorch.loggers import WandbLogger
 
-        loggers.append(WandbLogger(project=str(chosen.get("wandb_project", "dofnerf")), save_dir=str(run_dir),
+        loggers.append(WandbLogger(project=str(chosen.wandb_project), save_dir=str(run_dir),
                                    name=str(run_dir.name)))
     return loggers
 

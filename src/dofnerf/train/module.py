@@ -343,7 +343,6 @@ class DofNerfModule(L.LightningModule):
         started = time.perf_counter()
         report = search_lens(self)
         self.lens_search_seconds = time.perf_counter() - started
-        self._record("lens_search_ms", self.lens_search_seconds * 1e3)  # once per run (timing_ms)
         if report is not None:
             self.lens_init_report = report
 
