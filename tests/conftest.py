@@ -1,9 +1,36 @@
-"""Test-wide settings: one torch thread per test process (2-core CI machine), deterministic seeds."""
+"""Test-wide settings: one torch thread per test process (2-core CI machine), deterministic seeds, and
+one temporary cache for the built-in scenes of a test run (never the user's)."""
 
 import os
+from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
+import pytest  # noqa: E402
 import torch  # noqa: E402
 
 torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _scene_cache(tmp_path_factory):
+    """All built-in scenes of the test session go to one temporary cache (not the user's).
+
+    Under pytest-xdist every worker points at the same folder (beside the workers' own temporary
+    folders), so that each scene is generated once per run; the generator's file lock serialises
+    concurrent first uses."""
+    cache = os.environ.get("DOFNERF_TEST_CACHE")
+    if cache:
+        path = Path(cache)
+    elif os.environ.get("PYTEST_XDIST_WORKER"):
+        path = tmp_path_factory.getbasetemp().parent / "dofnerf-cache"
+        path.mkdir(exist_ok=True)
+    else:
+        path = tmp_path_factory.mktemp("dofnerf-cache")
+    old = os.environ.get("DOFNERF_CACHE")
+    os.environ["DOFNERF_CACHE"] = str(path)
+    yield path
+    if old is None:
+        os.environ.pop("DOFNERF_CACHE", None)
+    else:
+        os.environ["DOFNERF_CACHE"] = old

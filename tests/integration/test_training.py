@@ -235,20 +235,6 @@ def test_cli_train_eval_render(tmp_path):
 
 
 @pytest.mark.slow
-def test_bad_config_values_stop_before_work(tmp_path):
-    for override, key in [
-        ("train.lr=-1", "train.lr"),
-        ("data.holdout=0", "data.holdout"),
-        ("train.patch_size=1000", "train.patch_size"),
-        ("train.batch_rays=0", "train.batch_rays"),
-    ]:
-        proc = _cli("dofnerf.cli.train", *smoke_overrides(tmp_path), override, "hydra/job_logging=disabled", cwd=tmp_path)
-        assert proc.returncode == 2, (override, proc.stderr[-2000:])
-        assert key in proc.stderr and "Traceback" not in proc.stderr
-    assert not list(tmp_path.rglob("metrics.json"))
-
-
-@pytest.mark.slow
 def test_main_job_prints_the_comparison_table(tmp_path, capfd, monkeypatch):
     """`make run`'s job, at smoke size: both methods train (each its own dofnerf-train process) and the
     table names both with their renders; the printed PSNRs and gain are those of the runs' metrics.json."""

@@ -80,6 +80,7 @@ INVALID_NUMBERS = [
     ("train.lr=-0.001", "train.lr"),
     ("train.patch_size=1000", "train.patch_size"),  # larger than the 32 x 24 smoke images
     ("data.holdout=0", "data.holdout"),
+    ("train.batch_rays=0", "train.batch_rays"),
     ("backbone.n_coarse=0", "backbone.n_coarse"),
     ("train.steps=0", "train.steps"),
     ("train.pretrain_steps=50", "train.pretrain_steps"),  # > train.steps = 12

@@ -18,21 +18,30 @@ from hydra.types import RunMode
 from omegaconf import DictConfig
 
 from dofnerf.cli._common import prepare_hydra, run_hydra_app, user_errors_exit
+from dofnerf.config import validate_train_config
 from dofnerf.errors import DofnerfError
-from dofnerf.runs.folder import mark_failed, resolve_run_dir
-from dofnerf.runs.objective import train_objective
 
 
 @hydra.main(config_path="../conf", config_name="train", version_base="1.3")
 @user_errors_exit
 def _app(cfg: DictConfig) -> float:
     """Train the configured run(s); returns the all-in-focus PSNR (the mean over ``search.scenes`` when
-    set) so that Hydra sweepers can optimise it, NaN when there is none (a failed or stopped run)."""
+    set) so that Hydra sweepers can optimise it, NaN when there is none (a failed or stopped run).
+
+    The trainer (torch, Lightning) is imported only once the config has passed its checks, so that
+    an unknown option, a wrong type or a bad number is reported in about a second, not after the
+    several seconds those imports take."""
     try:
+        validate_train_config(cfg)
+        from dofnerf.runs.folder import resolve_run_dir
+        from dofnerf.runs.objective import train_objective
+
         result = train_objective(cfg, resolve_run_dir(cfg))
     except DofnerfError as exc:
         if not _is_multirun():
             raise
+        from dofnerf.runs.folder import mark_failed
+
         # in a sweep one bad cell must not stop the others: record it, report it, go on
         path = mark_failed(cfg, str(exc))
         print(f"error: {exc} (cell marked failed: {path})", file=sys.stderr)

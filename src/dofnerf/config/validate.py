@@ -8,8 +8,6 @@ from typing import Any, Iterable
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from dofnerf.data.scenes.catalog import SCENE_NAMES, is_builtin_scene
-from dofnerf.dof.estimate import GROUP_MODES, SEARCHES
 from dofnerf.errors import ConfigError
 
 
@@ -58,6 +56,11 @@ def require_choice(cfg: DictConfig, key: str, choices: Iterable[str]) -> str:
 
 def validate_train_config(cfg: DictConfig) -> None:
     """Check every training number before any work; raise ConfigError naming the key."""
+    # imported here, not at the top: composing and checking a config must not load torch and the
+    # scene renderer for the CLI's fast error paths (unknown options, wrong types, --help)
+    from dofnerf.data.scenes.catalog import SCENE_NAMES, is_builtin_scene
+    from dofnerf.dof.estimate import GROUP_MODES, SEARCHES
+
     missing = [k for k in ("train.steps", "train.pretrain_steps") if OmegaConf.is_missing(cfg, k)]
     if missing:
         raise ConfigError(f"{missing[0]} is not set; choose a profile (profile=cpu|smoke|paper) or set it")
