@@ -21,7 +21,7 @@ run: $(STAMP)
 	$(PY) -m dofnerf.cli.main_job
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n auto tests $(wildcard plugins/*/tests)
+	$(PY) -m pytest -q -n auto --dist worksteal tests $(wildcard plugins/*/tests)
 
 tables: $(STAMP)
 	$(PY) -m dofnerf.cli.tables

@@ -48,6 +48,7 @@ def test_hard_inputs_hit_the_integer_window_edges():
     assert (black == 0).any()
 
 
+@pytest.mark.slow
 def test_dry_run_through_the_shell_script_writes_every_key(tmp_path):
     out = tmp_path / "check"
     env = {**os.environ, "PYTHON": sys.executable, "PYTHONPATH": str(REPO)}

@@ -245,6 +245,7 @@ def _tree(folder: Path) -> dict:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_partial_registration_keeps_registered_images(rendered, tmp_path, capsys):
     folder, _ = rendered
     photos = tmp_path / "photos"

@@ -57,6 +57,7 @@ def test_factor_auto_loads_within_the_budget(tmp_path, monkeypatch):
     assert resolve_factor(root, 3, "llff", budget) == 3
 
 
+@pytest.mark.slow
 def test_data_path_without_root_is_one_message(tmp_path):
     cfg = compose(["data=path", "profile=smoke"])
     assert cfg.data.factor == "auto" and cfg.data.photos_sharp is False

@@ -69,6 +69,7 @@ def test_video_errors(tmp_path, capsys):
     assert [p for p in sorted(p.name for p in tmp_path.iterdir()) if p != "out"] == before
 
 
+@pytest.mark.slow
 def test_colmap_on_a_video(tmp_path, capsys):
     from tests.data.test_colmap import ground_truth_cameras, render_planes
 

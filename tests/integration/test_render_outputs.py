@@ -32,6 +32,7 @@ def _render(run_dir: Path, out: Path, *overrides: str) -> Path:
     return render_run(compose([f"run_dir={run_dir}", f"out={out}", "sweeps=[]", *overrides], config_name="render"))
 
 
+@pytest.mark.slow  # renders a trained run (the module's fixture)
 def test_spiral_video_and_camera_path_round_trip(run_dir, tmp_path):
     out = _render(run_dir, tmp_path / "spiral", "path=spiral", "frames=4")
     assert (out / "path_aif.mp4").stat().st_size > 0 and (out / "path_dof.mp4").stat().st_size > 0
@@ -48,6 +49,7 @@ def test_spiral_video_and_camera_path_round_trip(run_dir, tmp_path):
         _render(run_dir, tmp_path / "x", "path=camera_path", f"camera_path={tmp_path / 'bad.json'}")
 
 
+@pytest.mark.slow  # renders a trained run (the module's fixture)
 def test_depth_points_and_focus_at(run_dir, tmp_path):
     out = _render(run_dir, tmp_path / "r", "depth=npy", "point_cloud=true", "point_stride=2", "views=[0]",
                   "focus_at=[5,7]")
@@ -74,6 +76,7 @@ def test_depth_points_and_focus_at(run_dir, tmp_path):
         _render(run_dir, tmp_path / "x", "views=[0]", "focus_at=[99,7]")
 
 
+@pytest.mark.slow  # renders a trained run (the module's fixture)
 def test_png16_depth_and_its_scale(run_dir, tmp_path):
     out = _render(run_dir, tmp_path / "p", "depth=png16", "views=[0]")
     values = iio.imread(out / "view_000_depth.png")
@@ -87,6 +90,7 @@ def test_png16_depth_and_its_scale(run_dir, tmp_path):
     assert png[0, 1] == 0 and png[1, 0] == 65535 and s == pytest.approx(2.0 / 65535)
 
 
+@pytest.mark.slow  # renders a trained run (the module's fixture)
 def test_lens_of_a_training_image(run_dir, tmp_path):
     metrics = json.loads((run_dir / "metrics.json").read_text())
     row = metrics["lens"]["per_image"][0]

@@ -113,7 +113,7 @@ def test_broken_plugin_fails_only_when_selected(broken_plugin):
         instantiate(cfg.backbone, "backbone", scene_info=DEFAULT_SCENE)
 
 
-@pytest.mark.parametrize("isolated", [True, False])
+@pytest.mark.parametrize("isolated", [pytest.param(True, marks=pytest.mark.slow), False])  # True: a subprocess
 def test_cli_reports_broken_plugin(broken_plugin, capsys, isolated):
     from dofnerf.cli.plugins import main
 

@@ -60,6 +60,7 @@ def test_reference_block_says_so_only_without_a_sharp_reference():
     assert block["refocused"]["psnr"] is not None
 
 
+@pytest.mark.slow
 def test_data_path_run_on_blurred_photos_reports_the_missing_reference(tmp_path, monkeypatch, capsys):
     """A smoke run on an LLFF folder of the built-in scene's shallow-DoF photos (no sharp reference)."""
     from dofnerf.config import compose

@@ -52,6 +52,7 @@ def test_smoke_train_on_the_builtin_scene(tmp_path):
     _check_run(train(["data.sparse_points=groundtruth"], tmp_path, timeout=300), tmp_path)
 
 
+@pytest.mark.slow
 def test_without_sparse_points_one_clear_error(scene, tmp_path):
     out = train(["data.kind=path", f"data.root={scene}", "data.sparse_points=none"], tmp_path)
     assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
