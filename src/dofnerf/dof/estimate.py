@@ -253,21 +253,18 @@ def estimate_lenses(
         K_c = K_ladder(span, patch_size)
         F_c = {i: focus_candidates(evidence[i].disparity) for i in images}
         searched = spread_subset(images, FAST_SEARCH_IMAGES if fast else None)
-        per_patch: dict[int, list[Tensor]] = {i: [] for i in searched}
-        scores: dict[int, list[Tensor]] = {i: [] for i in searched}
         reference = {}
         for i in searched:  # K = 0 (rung 0): the unblurred field, the same for every focus
             e = evidence[i]
             _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_c[:1], F_c[i][:1], gamma=gamma,
                                            per_patch=True)
             reference[i] = table[0, 0]
-        totals, best_rung, worse = [], 0, 0
-        for rung in range(K_c.numel()):
-            if rung == 0:  # K = 0 for every focus candidate: the reference itself, not scored again
-                tables = {i: reference[i].expand(1, F_c[i].numel(), -1) for i in searched}
-                rung_scores = {i: image_scores(tables[i], reference[i], score) for i in searched}
-            else:
-                tables, rung_scores = _rung_scores(evidence, searched, K_c[rung : rung + 1], F_c, reference, gamma, score)
+        # rung 0's table is the reference for every focus candidate: not scored a second time
+        per_patch = {i: [reference[i].expand(F_c[i].numel(), -1)] for i in searched}
+        scores = {i: [image_scores(per_patch[i][0][None], reference[i], score)[0]] for i in searched}
+        totals, best_rung, worse = [float(sum(scores[i][0].min() for i in searched))], 0, 0
+        for rung in range(1, K_c.numel()):
+            tables, rung_scores = _rung_scores(evidence, searched, K_c[rung : rung + 1], F_c, reference, gamma, score)
             for i in searched:
                 per_patch[i].append(tables[i][0])
                 scores[i].append(rung_scores[i][0])
