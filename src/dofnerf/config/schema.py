@@ -404,13 +404,19 @@ def module_config(cfg: DictConfig, *, lenient: bool = False) -> ModuleConfig:
 
 
 @dataclass
-class EvalAppConfig:
-    """``dofnerf-eval``: re-score a finished run's test views (all-in-focus, no scatter)."""
+class SavedRunAppConfig:
+    """The keys of every app that loads a finished run (``dofnerf-eval``, ``dofnerf-render``)."""
 
     run_dir: str = MISSING
     """the run folder (written by dofnerf-train)"""
     checkpoint: Optional[str] = None
     """a checkpoint file; null = <run_dir>/checkpoints/last.ckpt"""
+
+
+@dataclass
+class EvalAppConfig(SavedRunAppConfig):
+    """``dofnerf-eval``: re-score a finished run's test views (all-in-focus, no scatter)."""
+
     lpips_net: Optional[str] = None
     """alex | vgg; null = the run's eval.lpips_net"""
     device: str = "auto"
@@ -418,13 +424,9 @@ class EvalAppConfig:
 
 
 @dataclass
-class RenderAppConfig:
+class RenderAppConfig(SavedRunAppConfig):
     """``dofnerf-render``: controllable depth of field from novel viewpoints (lens values in dataset units)."""
 
-    run_dir: str = MISSING
-    """the run folder (written by dofnerf-train)"""
-    checkpoint: Optional[str] = None
-    """a checkpoint file; null = <run_dir>/checkpoints/last.ckpt"""
     out: Optional[str] = None
     """output folder; null = <run_dir>/render"""
     path: str = "test"
