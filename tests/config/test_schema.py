@@ -32,20 +32,21 @@ from dofnerf_dsnerf.config import DSNeRFConfig
 
 BIN = Path(sys.executable).parent
 
-#: Config hashes computed on the tree before the schemas existed (untyped YAML, commit de2bf57, with the
-#: same keys and defaults), for compositions that cover every group: the schemas must not change what a
-#: run's identity is. A deliberate change of a default changes them: recompute them then.
+#: Config hashes of compositions that cover every group, first computed on the tree before the schemas
+#: existed (untyped YAML, commit de2bf57): the schemas must not change what a run's identity is. A
+#: deliberate change of a key or a default changes them: recompute them then (last: the
+#: train.joint_warmup_steps key and the joint-phase rates of profile cpu / bench).
 PINNED_HASHES = [
-    (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "6bb59701a7337ef9"),
-    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "fe5790d460f29a24"),
-    (["backbone=dsnerf", "method=nerf", "lens=focus_only", "profile=smoke"], "675c2a75728f102e"),
-    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "b457bad128989337"),
-    (["data=triplet", "data.root=/x", "data.scene=y"], "b5017fb8b92b436d"),
-    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "9c17375e4d0f126d"),
-    (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "579d2b642dfbcfa0"),
-    (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "0b6a83c0800edf2a"),
-    (["search.scenes=[proc-0,proc-2]"], "6bb59701a7337ef9"),  # search does not change a run
-    (["train.adam_betas=[0.9,0.99]"], "e5c215738ef80704"),
+    (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "711e6880b6d273b1"),
+    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "aba9f589902dd5c1"),
+    (["backbone=dsnerf", "method=nerf", "lens=focus_only", "profile=smoke"], "5efe02197935f529"),
+    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "ba7cf62f4afa8462"),
+    (["data=triplet", "data.root=/x", "data.scene=y"], "e3af800c8df9aa88"),
+    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "d5e9666e697984b0"),
+    (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "88965f62c64a1b70"),
+    (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "34b9f7171a4e7303"),
+    (["search.scenes=[proc-0,proc-2]"], "711e6880b6d273b1"),  # search does not change a run
+    (["train.adam_betas=[0.9,0.99]"], "221cc72fa0880547"),
 ]
 
 

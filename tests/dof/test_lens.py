@@ -9,7 +9,7 @@ import torch
 
 from dofnerf.dof.init import MIN_DISPARITY_RANGE, candidate_grid, grid_search_lens, pair_max_radius
 from dofnerf.dof.lens import SOFTPLUS_INVERSE_MIN, LensParams, inverse_softplus
-from dofnerf.dof.schedule import JOINT, PRETRAIN, field_base_lr, joint_step, lr_at, phase_at
+from dofnerf.dof.schedule import JOINT, PRETRAIN, field_base_lr, joint_step, joint_warmup_factor, lr_at, phase_at
 from dofnerf.dof.units import LEGACY_MIN_T_NDC, legacy_disparity
 
 
@@ -76,6 +76,17 @@ def test_schedule_is_a_function_of_the_step():
     assert lr_at(250_000, base_lr=5e-4, decay_steps=250_000, decay_factor=0.1) == pytest.approx(5e-5)
     assert field_base_lr(11, 10, lr=5e-4, joint_lr=2e-4, dof=True) == 2e-4
     assert field_base_lr(9, 10, lr=5e-4, joint_lr=2e-4, dof=True) == 5e-4
+
+
+def test_joint_warmup_ramps_the_field_rate_from_the_switch():
+    """The ramp starts at the switch (1 / W at the first joint step), reaches the scheduled rate after W
+    joint steps, and leaves the pretrain phase, the baseline and W = 0 alone."""
+    rate = lambda step, **kw: field_base_lr(step, 10, lr=5e-4, joint_lr=2e-4, dof=kw.get("dof", True),
+                                            warmup_steps=kw.get("w", 4))
+    assert [rate(s) for s in (9, 10, 11, 13, 14, 500)] == pytest.approx([5e-4, 0.5e-4, 1e-4, 2e-4, 2e-4, 2e-4])
+    assert rate(12, w=0) == 2e-4 and rate(12, dof=False) == 5e-4
+    assert joint_warmup_factor(10, 10, warmup_steps=1, dof=True) == 1.0
+    assert [joint_warmup_factor(s, 0, warmup_steps=3, dof=True) for s in range(4)] == pytest.approx([1 / 3, 2 / 3, 1, 1])
 
 
 def test_grid_search_recovers_a_known_lens():

@@ -142,6 +142,7 @@ NUMERIC_KEYS = {
     "train.patch_size": ("int", False),
     "train.anchor_stride": ("int", False),
     "train.lr_decay_steps": ("int", False),
+    "train.joint_warmup_steps": ("int", True),
     "eval.chunk_rays": ("int", False),
     "eval.curve_every": ("int", False),
     "eval.curve_views": ("int", True),

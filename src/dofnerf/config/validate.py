@@ -75,6 +75,7 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_choice(cfg, "train.anchor_mode", ["topleft", "center"])
     require_positive_float(cfg, "train.lr")
     require_positive_float(cfg, "train.joint_lr", allow_none=True)
+    require_positive_int(cfg, "train.joint_warmup_steps", allow_zero=True)
     require_positive_int(cfg, "train.lr_decay_steps")
     require_positive_float(cfg, "train.lr_decay_factor")
     require_positive_float(cfg, "train.grad_clip", allow_none=True)

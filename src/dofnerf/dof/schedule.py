@@ -31,8 +31,25 @@ def lr_at(step: int, *, base_lr: float, decay_steps: int, decay_factor: float) -
     return float(base_lr) * float(decay_factor) ** (float(step) / float(decay_steps))
 
 
-def field_base_lr(step: int, pretrain_steps: int, *, lr: float, joint_lr: float | None, dof: bool) -> float:
-    """Base (undecayed) field learning rate at ``step``: ``joint_lr`` in the joint phase when set."""
+def joint_warmup_factor(step: int, pretrain_steps: int, *, warmup_steps: int, dof: bool) -> float:
+    """The factor in (0, 1] of the field rate at ``step``: ``(j + 1) / warmup_steps`` at joint step ``j``
+    below ``warmup_steps``, else 1 (and 1 throughout the pretrain phase, the baseline, or ``warmup_steps=0``).
+
+    Why: the pretrain phase fits Adam's second-moment estimates to gradients of random rays over all
+    images; one patch of one image gives larger, coherent gradients, so the first joint steps are the
+    largest until the second moment follows. The ramp holds them back; the lower joint rate
+    (``train.joint_lr``) does the rest (docs/method.md, "The joint phase's field rate").
+    """
+    if warmup_steps <= 0 or phase_at(step, pretrain_steps, dof=dof) != JOINT:
+        return 1.0
+    return min(1.0, float(joint_step(step, pretrain_steps) + 1) / float(warmup_steps))
+
+
+def field_base_lr(step: int, pretrain_steps: int, *, lr: float, joint_lr: float | None, dof: bool,
+                  warmup_steps: int = 0) -> float:
+    """Base (undecayed) field learning rate at ``step``: ``joint_lr`` in the joint phase when set, times
+    the joint warm-up factor (:func:`joint_warmup_factor`)."""
+    warmup = joint_warmup_factor(step, pretrain_steps, warmup_steps=warmup_steps, dof=dof)
     if joint_lr is not None and phase_at(step, pretrain_steps, dof=dof) == JOINT:
-        return float(joint_lr)
-    return float(lr)
+        return float(joint_lr) * warmup
+    return float(lr) * warmup

@@ -93,11 +93,12 @@ def set_learning_rates(optimizers: Sequence[torch.optim.Optimizer], step: int, t
     """Set every group's rate for global ``step``; returns ``{group name: lr}``.
 
     Backbone groups: ``base_lr`` scaled by the phase's field rate (``train.joint_lr`` / ``train.lr`` in
-    the joint phase when set) and decayed by :func:`dofnerf.dof.schedule.lr_at`; the lens group: its
-    constant ``base_lr``.
+    the joint phase when set, ramped up over ``train.joint_warmup_steps``) and decayed by
+    :func:`dofnerf.dof.schedule.lr_at`; the lens group: its constant ``base_lr``.
     """
     pre = int(train.pretrain_steps)
-    field_scale = field_base_lr(step, pre, lr=train.lr, joint_lr=train.joint_lr, dof=dof) / float(train.lr)
+    field_scale = field_base_lr(step, pre, lr=train.lr, joint_lr=train.joint_lr, dof=dof,
+                                warmup_steps=int(train.joint_warmup_steps)) / float(train.lr)
     lrs = {}
     for g in (g for optimizer in optimizers for g in optimizer.param_groups):
         if g["name"] == LENS_GROUP:

@@ -8,6 +8,10 @@ train:
   pretrain_steps: 600
   batch_rays: 512
   lr_decay_steps: 1200
+  # the joint phase keeps the pretraining rate (profile cpu lowers it for MLP fields): a grid does not
+  # lose quality at the switch, and the lower rate cost 1.2 dB on cards (docs/benchmarks.md)
+  joint_lr: null
+  joint_warmup_steps: 0
   # evaluate the average of the last ~50 steps' parameters (dofnerf.train.ema): about +0.1 dB from step 500 on
   ema_decay: 0.98
 eval:
