@@ -85,6 +85,8 @@ def test_joint_warmup_ramps_the_field_rate_from_the_switch():
                                             warmup_steps=kw.get("w", 4))
     assert [rate(s) for s in (9, 10, 11, 13, 14, 500)] == pytest.approx([5e-4, 0.5e-4, 1e-4, 2e-4, 2e-4, 2e-4])
     assert rate(12, w=0) == 2e-4 and rate(12, dof=False) == 5e-4
+    # a joint step on rays of in-focus images keeps the pretraining rate
+    assert field_base_lr(12, 10, lr=5e-4, joint_lr=2e-4, dof=True, warmup_steps=4, patch_step=False) == 5e-4
     assert joint_warmup_factor(10, 10, warmup_steps=1, dof=True) == 1.0
     assert [joint_warmup_factor(s, 0, warmup_steps=3, dof=True) for s in range(4)] == pytest.approx([1 / 3, 2 / 3, 1, 1])
 

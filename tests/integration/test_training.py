@@ -177,8 +177,9 @@ def test_lens_init_sub_pixel_blur_counts_as_in_focus(tmp_path):
 @pytest.mark.slow
 def test_all_in_focus_dof_trains_the_field_exactly_as_nerf(tmp_path):
     """Table 5's property by construction: when every training image is found in focus, DoF-NeRF's
-    field gets NeRF's batches and updates (same seed), so the two fields end bit-identical."""
-    common = ("data.train_mix=f11", "train.joint_lr=null")
+    field gets NeRF's batches and updates (same seed), so the two fields end bit-identical; also with a
+    joint-phase rate and warm-up set, which apply to patch steps only."""
+    common = ("data.train_mix=f11", "train.joint_lr=1e-4", "train.joint_warmup_steps=3")
     _, nerf_dir = _train(tmp_path / "nerf", "method=nerf", *common)
     _, dof_dir = _train(tmp_path / "dof", *common, "method.in_focus_images_as_rays=true", "method.in_focus_patch_every=2",
                         "lens.aperture_param=log", "lens.init_in_focus_tolerance=10.0")

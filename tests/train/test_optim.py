@@ -26,10 +26,10 @@ class TwoGroups(Backbone):
         return {"b": 1e-2}
 
 
-def rates_by_step(train: TrainConfig, steps, *, dof=True):
+def rates_by_step(train: TrainConfig, steps, *, dof=True, patch_step=True):
     lens = LensParams(4, learn_aperture=True, learn_focus=True)
     optimizers = build_optimizer(TwoGroups(), lens, train, lens_lr=0.05, lens_optimizer="lazy_adam")
-    return [set_learning_rates(optimizers, s, train, dof=dof) for s in steps]
+    return [set_learning_rates(optimizers, s, train, dof=dof, patch_step=patch_step) for s in steps]
 
 
 def test_the_joint_rate_ramps_from_the_switch_in_every_field_group():
@@ -55,3 +55,13 @@ def test_no_warmup_for_the_baseline_or_when_off():
                          lr_decay_steps=100, lr_decay_factor=0.1)
     (baseline,) = rates_by_step(ramped, [10], dof=False)  # the baseline never enters the joint phase
     assert baseline["a"] == pytest.approx(5e-3 * 0.1 ** 0.1)
+
+
+def test_a_joint_step_on_rays_keeps_the_pretraining_rate():
+    """A joint step on random rays of the in-focus images (patch_step=False) has the pretraining's
+    batch, so it keeps train.lr: neither joint_lr nor the warm-up applies."""
+    train = TrainConfig(steps=100, pretrain_steps=10, lr=5e-3, joint_lr=5e-4, joint_warmup_steps=4,
+                        lr_decay_steps=100, lr_decay_factor=0.1)
+    rays, patch = rates_by_step(train, [11], patch_step=False)[0], rates_by_step(train, [11])[0]
+    assert rays["a"] == pytest.approx(5e-3 * 0.1 ** 0.11) and rays["b"] == pytest.approx(1e-2 * 0.1 ** 0.11)
+    assert patch["a"] == pytest.approx(5e-4 * 0.5 * 0.1 ** 0.11)

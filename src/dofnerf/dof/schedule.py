@@ -32,8 +32,9 @@ def lr_at(step: int, *, base_lr: float, decay_steps: int, decay_factor: float) -
 
 
 def joint_warmup_factor(step: int, pretrain_steps: int, *, warmup_steps: int, dof: bool) -> float:
-    """The factor in (0, 1] of the field rate at ``step``: ``(j + 1) / warmup_steps`` at joint step ``j``
-    below ``warmup_steps``, else 1 (and 1 throughout the pretrain phase, the baseline, or ``warmup_steps=0``).
+    """The factor in (0, 1] of a patch step's field rate at ``step``: ``(j + 1) / warmup_steps`` at joint
+    step ``j`` below ``warmup_steps``, else 1 (and 1 throughout the pretrain phase, the baseline, or
+    ``warmup_steps=0``).
 
     Why: the pretrain phase fits Adam's second-moment estimates to gradients of random rays over all
     images; one patch of one image gives larger, coherent gradients, so the first joint steps are the
@@ -46,10 +47,15 @@ def joint_warmup_factor(step: int, pretrain_steps: int, *, warmup_steps: int, do
 
 
 def field_base_lr(step: int, pretrain_steps: int, *, lr: float, joint_lr: float | None, dof: bool,
-                  warmup_steps: int = 0) -> float:
-    """Base (undecayed) field learning rate at ``step``: ``joint_lr`` in the joint phase when set, times
-    the joint warm-up factor (:func:`joint_warmup_factor`)."""
+                  warmup_steps: int = 0, patch_step: bool = True) -> float:
+    """Base (undecayed) field learning rate at ``step``.
+
+    A joint step on a patch (``patch_step``) trains at ``joint_lr`` (``lr`` where null) times the warm-up
+    factor (:func:`joint_warmup_factor`); every other step at ``lr``: the pretrain phase, the baseline,
+    and a joint step on random rays of the in-focus images (``patch_step=False``), whose batch is the
+    pretraining's kind (so that with all-in-focus inputs DoF-NeRF's field trains exactly as NeRF's).
+    """
+    if not patch_step or phase_at(step, pretrain_steps, dof=dof) != JOINT:
+        return float(lr)
     warmup = joint_warmup_factor(step, pretrain_steps, warmup_steps=warmup_steps, dof=dof)
-    if joint_lr is not None and phase_at(step, pretrain_steps, dof=dof) == JOINT:
-        return float(joint_lr) * warmup
-    return float(lr) * warmup
+    return (float(lr) if joint_lr is None else float(joint_lr)) * warmup

@@ -137,7 +137,6 @@ class DofNerfModule(L.LightningModule):
         phase = self.phase(step)
         if phase == JOINT and not bool(self.lens_initialised):
             self.initialise_lens()
-        lrs = set_learning_rates(raw_optimizers, step, self.cfg.train, dof=self.use_dof)
         if self.backbone.on_train_step(step) and self.parameter_ema is not None:
             # the backbone rewrote its parameters (an upsampling): the averages restart from them
             self.parameter_ema.reset(self._averaged_tensors())
@@ -148,6 +147,8 @@ class DofNerfModule(L.LightningModule):
         loss, parts, psnr_value, label = self._loss(step, phase, device)
         sync(device)
         t2 = time.perf_counter()
+        # the field rate depends on the step's batch: a joint patch step takes train.joint_lr (ramped up)
+        lrs = set_learning_rates(raw_optimizers, step, self.cfg.train, dof=self.use_dof, patch_step=label == JOINT)
         for optimizer in optimizers:
             optimizer.zero_grad(set_to_none=True)
         self.manual_backward(loss)

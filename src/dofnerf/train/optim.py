@@ -89,16 +89,18 @@ def build_optimizer(backbone: Backbone, lens: Optional[LensParams], train: Train
 
 
 def set_learning_rates(optimizers: Sequence[torch.optim.Optimizer], step: int, train: TrainConfig, *,
-                       dof: bool) -> dict[str, float]:
+                       dof: bool, patch_step: bool = True) -> dict[str, float]:
     """Set every group's rate for global ``step``; returns ``{group name: lr}``.
 
-    Backbone groups: ``base_lr`` scaled by the phase's field rate (``train.joint_lr`` / ``train.lr`` in
-    the joint phase when set, ramped up over ``train.joint_warmup_steps``) and decayed by
-    :func:`dofnerf.dof.schedule.lr_at`; the lens group: its constant ``base_lr``.
+    Backbone groups: ``base_lr`` scaled by the step's field rate over ``train.lr`` (on a joint patch
+    step, ``train.joint_lr`` ramped up over ``train.joint_warmup_steps``;
+    :func:`dofnerf.dof.schedule.field_base_lr`) and decayed by :func:`dofnerf.dof.schedule.lr_at`; the lens
+    group: its constant ``base_lr``. ``patch_step=False``: a joint step on random rays of the in-focus
+    images, which keeps ``train.lr``.
     """
     pre = int(train.pretrain_steps)
     field_scale = field_base_lr(step, pre, lr=train.lr, joint_lr=train.joint_lr, dof=dof,
-                                warmup_steps=int(train.joint_warmup_steps)) / float(train.lr)
+                                warmup_steps=int(train.joint_warmup_steps), patch_step=patch_step) / float(train.lr)
     lrs = {}
     for g in (g for optimizer in optimizers for g in optimizer.param_groups):
         if g["name"] == LENS_GROUP:
