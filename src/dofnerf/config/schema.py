@@ -208,10 +208,11 @@ class TrainConfig:
     lr: float = 5.0e-4
     """field learning rate (NeRF: 5e-4)"""
     joint_lr: Optional[float] = 2.0e-4
-    """field learning rate from the start of the joint phase (released trainer: 2e-4); null = keep lr"""
+    """field learning rate of the joint phase's patch steps (released trainer: 2e-4); null = keep lr
+    (a joint step on random rays of in-focus images always keeps lr)"""
     joint_warmup_steps: int = 0
-    """the field rate ramps linearly from 0 to its scheduled value over the first this-many joint steps
-    (Adam's moments, fitted to random-ray gradients, meet one-patch gradients at the switch:
+    """a patch step's field rate ramps linearly from 0 to its scheduled value over the first this-many
+    joint steps (Adam's moments, fitted to random-ray gradients, meet one-patch gradients at the switch:
     docs/method.md); 0 = off"""
     lr_decay_steps: int = 250000
     """steps over which the learning rate falls by lr_decay_factor"""
