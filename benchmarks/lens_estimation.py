@@ -5,8 +5,9 @@
 
 For every scene: trains the backbone with the DoF plug-in up to the switch to the joint phase
 (``train.stop_at_step`` = the pretrain length; reused when the folder already holds it), renders the
-lens evidence as the trainer would (:func:`dofnerf.train.lens_search.lens_evidence`), then runs
-:func:`dofnerf.dof.estimate.estimate_lenses` once per variant on the same evidence and compares each
+lens evidence as the trainer would (:func:`dofnerf.train.lens_search.lens_evidence`; once per patch
+count the variants ask for), then runs :func:`dofnerf.dof.estimate.estimate_lenses` once per variant
+and compares each
 image's estimate with the scene's true lens (:mod:`dofnerf.dof.recovery`): the K ratio estimate / truth,
 the focus error as a fraction of the image's disparity range, the in-focus decisions, and the seconds
 the estimate took. Prints one line per (scene, variant) and a summary per variant; writes
@@ -27,16 +28,26 @@ from typing import Any, Optional
 
 import torch
 
-#: Estimator variants: name -> estimate_lenses keyword overrides (plus ``groups``, the lens-groups mode).
+#: Estimator variants: name -> estimate_lenses keyword overrides (plus ``groups``, the lens-groups mode,
+#: and ``patches``, the evidence's patch count per image in place of ``lens.init_patches``).
 VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     "fast": {"search": "fast"},
+    "climb": {"search": "climb"},
+    "patches6": {"patches": 6},
+    "patches6_climb": {"patches": 6, "search": "climb"},
+    "patches8_climb": {"patches": 8, "search": "climb"},
     "mse": {"score": "mse"},
     "tolerance0": {"in_focus_tolerance": 0.0},
     "radius05": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 0.5},
     "radius075": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 0.75},
     "per_image": {"groups": "image"},
     "no_refine": {"refine": False},
+    "refine_grid": {"refine_grid": True},
+    "patches6_climb_grid": {"patches": 6, "search": "climb", "refine_grid": True},
+    "patches6_climb_grid5": {"patches": 6, "search": "climb", "refine_grid": True, "refine_count": 5},
+    "patches12": {"patches": 12},
+    "patches12_full": {"patches": 12, "search": "full"},
 }
 
 
@@ -52,7 +63,10 @@ def scene_list(spec: str) -> list[str]:
 
 
 def pretrained_module(scene: str, out: Path, backbone: str, profile: str, overrides: list[str]):
-    """(cfg, scene data, module) of a DoF run of ``scene`` trained up to the switch (cached in ``out``)."""
+    """(config, scene data, module) of a DoF run of ``scene`` trained up to the switch (cached in ``out``).
+
+    The config is the one composed now (current defaults and ``overrides``), which sets the estimator's
+    options; the module is the cached run's, trained with the config of its time."""
     from dofnerf.config import compose
     from dofnerf.runs.load import load_run
     from dofnerf.runs.run import train_run
@@ -63,9 +77,9 @@ def pretrained_module(scene: str, out: Path, backbone: str, profile: str, overri
     pretrain = int(cfg.train.pretrain_steps)
     run_dir = out / "pretrained" / scene
     if not (run_dir / "checkpoints" / "last.ckpt").is_file():
-        cfg = compose([*base, f"train.stop_at_step={pretrain}"])
-        train_run(cfg, run_dir)
-    return load_run(run_dir)
+        train_run(compose([*base, f"train.stop_at_step={pretrain}"]), run_dir)
+    _stored, scene_data, module = load_run(run_dir)
+    return cfg, scene_data, module
 
 
 def truth_rows(scene_data, estimates: dict, units: str) -> list[dict]:
@@ -96,25 +110,29 @@ def _median(values: list[float]) -> Optional[float]:
     return float(torch.tensor(values, dtype=torch.float64).median()) if values else None
 
 
-def run_variant(module, scene_data, evidence: dict, variant: dict[str, Any]) -> dict:
-    """Estimate with one variant; its recovery summary, K ratios and seconds."""
+def run_variant(cfg, module, scene_data, evidence: dict, variant: dict[str, Any]) -> dict:
+    """Estimate with one variant; its recovery summary, K ratios and seconds.
+
+    ``cfg``: the composed config (its ``lens`` section gives the estimator's defaults); ``evidence``: the
+    variant's own (rendered with its ``patches``, see :func:`main`)."""
     from dofnerf.dof.estimate import estimate_lenses, lens_groups
     from dofnerf.dof.recovery import recovery_summary
 
-    lens_cfg = module.cfg["lens"]
+    lens_cfg = cfg["lens"]
     options = dict(variant)
+    options.pop("patches", None)
     mode = options.pop("groups", str(lens_cfg["groups"]))
     group_of_image = lens_groups(scene_data.kinds, mode)[0]
-    kwargs = dict(gamma=float(module.cfg["method"]["gamma"]),
+    kwargs = dict(gamma=float(module.cfg.method.gamma),
                   patch_size=int(next(iter(evidence.values())).sharp.shape[1]),
                   in_focus_max_radius_px=float(lens_cfg["init_in_focus_max_radius_px"]),
                   in_focus_tolerance=float(lens_cfg["init_in_focus_tolerance"]),
-                  refine=bool(lens_cfg["init_refine"]))
+                  refine=bool(lens_cfg["init_refine"]), search=str(lens_cfg["init_search"]))
     kwargs.update(options)
     started = time.perf_counter()
     estimates = estimate_lenses(evidence, {i: group_of_image[i] for i in evidence}, **kwargs)
     seconds = time.perf_counter() - started
-    rows = truth_rows(scene_data, estimates, str(module.cfg["method"]["units"]))
+    rows = truth_rows(scene_data, estimates, str(module.cfg.method.units))
     summary = recovery_summary([{**r, "learned_max_radius_px": r.get("learned_max_radius_px", 0.0)} for r in rows])
     ratios = [r["K_ratio"] for r in rows if r.get("K_ratio") is not None
               and r.get("true_max_radius_px", 0.0) > 1.0]
@@ -152,18 +170,22 @@ def main(argv: Optional[list[str]] = None) -> int:
     results: dict[str, dict] = {}
     for scene in scene_list(args.scenes):
         print(f"== {scene}: pretraining {args.backbone} to the switch (reused when cached)", flush=True)
-        _cfg, scene_data, module = pretrained_module(scene, out, args.backbone, args.profile,
+        cfg, scene_data, module = pretrained_module(scene, out, args.backbone, args.profile,
                                                      [*overrides, f"threads={args.threads}"])
         if scene_data.lens_truth is None:
             print(f"{scene}: no ground-truth lenses; skipped", file=sys.stderr)
             continue
-        P = min(int(module.cfg["train"]["patch_size"]), scene_data.height, scene_data.width)
-        started = time.perf_counter()
-        evidence = lens_evidence(module, scene_data, P, int(module.cfg["lens"]["init_patches"]))
-        render_seconds = time.perf_counter() - started
-        results[scene] = {"evidence_seconds": render_seconds, "variants": {}}
+        P = min(int(module.cfg.train.patch_size), scene_data.height, scene_data.width)
+        evidence_of: dict[int, tuple[dict, float]] = {}  # patch count -> (evidence, render seconds)
+        results[scene] = {"evidence_seconds": {}, "variants": {}}
         for name in args.variants.split(","):
-            r = run_variant(module, scene_data, evidence, VARIANTS[name])
+            patches = int(VARIANTS[name].get("patches", cfg["lens"]["init_patches"]))
+            if patches not in evidence_of:
+                started = time.perf_counter()
+                evidence_of[patches] = (lens_evidence(module, scene_data, P, patches), time.perf_counter() - started)
+                results[scene]["evidence_seconds"][patches] = evidence_of[patches][1]
+            evidence, render_seconds = evidence_of[patches]
+            r = run_variant(cfg, module, scene_data, evidence, VARIANTS[name])
             results[scene]["variants"][name] = r
             s = r["summary"]
             ratio = "n/a" if r["K_ratio_median"] is None else f"{r['K_ratio_median']:.2f}"

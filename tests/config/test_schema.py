@@ -37,16 +37,16 @@ BIN = Path(sys.executable).parent
 #: deliberate change of a key or a default changes them: recompute them then (last: the
 #: train.joint_warmup_steps key and the joint-phase rates of profile cpu / bench).
 PINNED_HASHES = [
-    (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "711e6880b6d273b1"),
-    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "aba9f589902dd5c1"),
+    (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "36f857b469dec4eb"),
+    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "04f37b43730525a5"),
     (["backbone=dsnerf", "method=nerf", "lens=focus_only", "profile=smoke"], "5efe02197935f529"),
-    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "ba7cf62f4afa8462"),
-    (["data=triplet", "data.root=/x", "data.scene=y"], "e3af800c8df9aa88"),
-    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "d5e9666e697984b0"),
-    (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "88965f62c64a1b70"),
-    (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "34b9f7171a4e7303"),
-    (["search.scenes=[proc-0,proc-2]"], "711e6880b6d273b1"),  # search does not change a run
-    (["train.adam_betas=[0.9,0.99]"], "221cc72fa0880547"),
+    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "98cefe06027b468c"),
+    (["data=triplet", "data.root=/x", "data.scene=y"], "bc581ce567e31ba3"),
+    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "3a84073eef30f0f3"),
+    (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "0f0b2e8103af469e"),
+    (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "e1db5ecdbc219222"),
+    (["search.scenes=[proc-0,proc-2]"], "36f857b469dec4eb"),  # search does not change a run
+    (["train.adam_betas=[0.9,0.99]"], "04da4402122050b9"),
 ]
 
 
@@ -130,7 +130,7 @@ def test_train_cli_help_and_wrong_type(tmp_path):
     help_proc = subprocess.run([str(BIN / "dofnerf-train"), "--help"], capture_output=True, text=True, cwd=tmp_path,
                                timeout=300)
     assert help_proc.returncode == 0, help_proc.stderr[-2000:]
-    assert "lens.init_patches=12" in help_proc.stdout and "patches per image" in help_proc.stdout
+    assert "lens.init_patches=6" in help_proc.stdout and "patches per image" in help_proc.stdout
     assert "method: dof, dof_paper, nerf\n" in help_proc.stdout  # the schemas are no options of their group
     bad = subprocess.run([str(BIN / "dofnerf-train"), "train.lr=abc", f"output_root={tmp_path / 'runs'}"],
                          capture_output=True, text=True, cwd=tmp_path, timeout=300)

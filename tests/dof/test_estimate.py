@@ -80,11 +80,12 @@ def test_image_scores_mse_and_patch_log():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("search", ["full", "fast"])
-def test_a_shared_aperture_is_recovered_with_each_images_focus(search):
+@pytest.mark.parametrize("search, refine_grid", [("full", False), ("climb", False), ("fast", False), ("full", True)])
+def test_a_shared_aperture_is_recovered_with_each_images_focus(search, refine_grid):
     """Foreground-focused images blurred over most of the patch and background-focused ones with a
     small blurred region share one K: the group recovers it, and every image's focus (``fast``: the K
-    search sees 6 of the 9 images, the other 3 get their focus at the group's K)."""
+    search sees 6 of the 9 images, the other 3 get their focus at the group's K), whether the second
+    pass refines one axis at a time or on the grid of both."""
     g = torch.Generator().manual_seed(0)
     K_true, near, far = 20.0, 0.5, 0.1  # 8 px of blur between the layers
     evidence, truth = {}, {}
@@ -95,7 +96,7 @@ def test_a_shared_aperture_is_recovered_with_each_images_focus(search):
         truth[i] = focus
     groups = {i: 0 for i in evidence}
     estimates = estimate_lenses(evidence, groups, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0,
-                                search=search)
+                                search=search, refine_grid=refine_grid)
     K = estimates[0].K
     assert all(e.K == K for e in estimates.values()) and not estimates[0].in_focus
     assert K == pytest.approx(K_true, rel=0.15)
@@ -156,6 +157,11 @@ def test_spread_subset_keeps_both_kinds_and_fast_search_skips_the_large_rungs(mo
                                     in_focus_max_radius_px=0.5, search="fast")
     assert max(seen) <= top / 2  # a small true K: the climb stops two rungs past it, before the top
     assert fast[0].K == pytest.approx(2.0, rel=0.3)
+    seen.clear()
+    climb = estimate.estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH,
+                                     in_focus_max_radius_px=0.5, search="climb")
+    assert max(seen) <= top / 2  # the same climb, on every image
+    assert climb[0].K == pytest.approx(2.0, rel=0.3)
     with pytest.raises(ValueError, match="search"):
         estimate.estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH,
                                  in_focus_max_radius_px=0.5, search="slow")
@@ -173,6 +179,42 @@ def test_a_sharp_group_seen_by_a_noisy_field_is_in_focus():
     # the rule switched off: the search then smooths the noise with some small blur
     loose = estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=0.0)
     assert all(e.max_radius_px < 2.0 for e in loose.values())
+
+
+def test_climb_scores_every_image_and_refines_one_axis_at_a_time(monkeypatch):
+    """``climb`` keeps every image in the K search (``fast`` only 6 of a group); the default second pass
+    scores 9 K at each image's coarse focus, then 9 focus values at the refined K (``refine_grid``: the
+    9 x 9 grid)."""
+    from dofnerf.dof import estimate
+
+    g = torch.Generator().manual_seed(2)
+    evidence = {i: _image(g, K=8.0, focus=0.5 if i % 2 == 0 else 0.1, near_fraction=0.5, noise=0.01, count=2)
+                for i in range(8)}
+    calls = []
+    original = estimate.grid_search_lens
+
+    def spy(sharp, disparity, observed, K_candidates, focus_candidates, **kw):
+        calls.append((id(sharp), K_candidates.numel(), focus_candidates.numel()))
+        return original(sharp, disparity, observed, K_candidates, focus_candidates, **kw)
+
+    monkeypatch.setattr(estimate, "grid_search_lens", spy)
+    ids = {id(e.sharp): i for i, e in evidence.items()}
+
+    def searched(search, refine_grid=False):
+        calls.clear()
+        estimate.estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH,
+                                 in_focus_max_radius_px=0.5, search=search, refine_grid=refine_grid)
+        ladder = {ids[c[0]] for c in calls if (c[1], c[2]) == (9, 1)}  # the images that choose K
+        shapes = [(c[1], c[2]) for c in calls if ids[c[0]] == 0]
+        return ladder, shapes
+
+    ladder, shapes = searched("climb")
+    assert ladder == set(evidence)
+    assert shapes[-2:] == [(9, 1), (1, 9)]  # K at the coarse focus, then focus at that K
+    ladder, _ = searched("fast")
+    assert ladder == set(estimate.spread_subset(sorted(evidence), estimate.FAST_SEARCH_IMAGES))
+    _, shapes = searched("full", refine_grid=True)
+    assert shapes[-1] == (9, 9)
 
 
 def test_K_ladder_reaches_a_quarter_patch_over_the_span():

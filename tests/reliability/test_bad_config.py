@@ -227,3 +227,13 @@ def test_fuzzed_values_pass_or_raise_config_error(base_cfg, pairs):
     final = {key: OmegaConf.select(cfg, key) for key in dict(pairs)}
     for key, value in final.items():
         assert not _must_reject(key, value), (key, value)
+
+
+def test_a_float_key_interpolating_an_integer_beyond_float_range_is_a_config_error(base_cfg):
+    """The case the fuzzer found: lens.lr=${train.steps} with train.steps = 10**400 overflows when the
+    float key is read; that is one ConfigError naming the key, not an OverflowError."""
+    cfg = copy.deepcopy(base_cfg)
+    OmegaConf.update(cfg, "lens.lr", "${train.steps}")
+    OmegaConf.update(cfg, "train.steps", 10**400)
+    with pytest.raises(ConfigError, match=r"^lens\.lr: its value is beyond the float range$"):
+        validate_train_config(cfg)

@@ -147,15 +147,16 @@ class LensConfig:
     init_in_focus_max_radius_px: float = 0.5
     """data init: K = 0 when the group's median largest radius at its best blur is below this (pixels); 0 = off"""
     init_refine: bool = True
-    """data init: a second, finer K ladder around the first pass's best"""
-    init_search: str = "full"
-    """data init: full (every image scores every K rung) | fast (6 images per group climb the K ladder and
-    stop past the best; the others get their focus at the group's K)"""
+    """data init: a second pass around the first pass's best: a finer K ladder, then a finer focus ladder"""
+    init_search: str = "climb"
+    """data init: climb (every image; the K ladder is climbed from 0 and the climb stops two worse rungs
+    past the best) | full (every image scores every K rung) | fast (the climb on 6 images per group; the
+    others get their focus at the group's K)"""
     init_K_scale: float = 1.0
     """data init: the learned K starts at this multiple of the estimate (a field pretrained on captures of
     different focus averages them, so the estimate is low)"""
     init_patches: int = 12
-    """data init: patches per image (train.patch_size, on a grid over the image)"""
+    """data init: patches per image (train.patch_size, on a grid over the image; profile cpu: 6)"""
     init_K: Optional[float] = None
     """constant initial K (method.units); null: the released trainer's (raw 0.5, x10 in legacy units: K = 5;
     in physical units the K that blurs like it near its focus, dof/lens.py)"""

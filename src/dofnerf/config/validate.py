@@ -17,6 +17,8 @@ def _get(cfg: DictConfig, key: str) -> Any:
     except OmegaConfBaseException as exc:  # a bad interpolation: ${nope}, a self-reference, ${oc.env:UNSET}
         first = (str(exc).splitlines() or [type(exc).__name__])[0]
         raise ConfigError(f"{key}: cannot resolve its value ({first})") from None
+    except OverflowError:  # an interpolation of a float key onto an integer beyond float range
+        raise ConfigError(f"{key}: its value is beyond the float range") from None
 
 
 def require_positive_int(cfg: DictConfig, key: str, *, allow_zero: bool = False) -> int:

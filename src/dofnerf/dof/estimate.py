@@ -177,13 +177,14 @@ def relative_gain_of(score_value: float, count: int, score: str) -> float:
 
 
 #: How the group's K is searched (``lens.init_search``): ``full`` (every image, every rung of the K
-#: ladder) or ``fast`` (see :func:`estimate_lenses`).
-SEARCHES = ("full", "fast")
+#: ladder), ``climb`` (every image, the ladder climbed from 0 with an early stop) or ``fast`` (the climb
+#: on a subset of the group's images); see :func:`estimate_lenses`.
+SEARCHES = ("full", "climb", "fast")
 #: ``fast`` search: images of a group that the K search uses (spread over the group); the others get
 #: their focus at the found K.
 FAST_SEARCH_IMAGES = 6
-#: ``fast`` search: rungs of the K ladder past the best one, each scoring worse, after which the
-#: ascending K search stops (the scatter's cost grows with the square of the radius, so the large
+#: ``climb`` and ``fast`` searches: rungs of the K ladder past the best one, each scoring worse, after
+#: which the ascending K search stops (the scatter's cost grows with the square of the radius, so the large
 #: rungs are the expensive ones).
 FAST_SEARCH_PATIENCE = 2
 
@@ -209,6 +210,45 @@ def _rung_scores(evidence, images, K_rung: Tensor, F_c, reference, gamma: float,
     return tables, scores
 
 
+def _refine(evidence, images, K: float, focus: dict, F_c: dict, reference: dict, gamma: float, score: str,
+            grid: bool, count: int) -> tuple[float, dict, dict]:
+    """The second pass: the group's K on a finer ladder around ``K`` and each image's focus on a finer
+    ladder around its coarse best. Returns (K, focus per image, MSE per image).
+
+    ``grid=False`` (the default): one axis at a time, K first (every image at its coarse focus), then
+    each image's focus at the refined K: 9 + 9 scatters of the evidence per image. ``grid=True``: every
+    (K, focus) pair of the two finer ladders, 9 x 9 per image (about 4.5 times the cost; the two agree to
+    within a step of the finer ladders on the tuning scenes, docs/benchmarks.md)."""
+    K_fine = refined_K_candidates(K, count=count)
+    F_fine = {i: refined_focus_candidates(focus[i], F_c[i], count=count) for i in images}
+    if grid:
+        fine = {}
+        for i in images:
+            e = evidence[i]
+            _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, F_fine[i], gamma=gamma,
+                                           per_patch=True)
+            fine[i] = (table, image_scores(table, reference[i], score))
+        row = int(torch.argmin(torch.stack([fine[i][1].min(dim=1).values for i in images]).sum(dim=0)))
+        columns = {i: int(torch.argmin(fine[i][1][row])) for i in images}
+        return (float(K_fine[row]), {i: float(F_fine[i][columns[i]]) for i in images},
+                {i: float(fine[i][0][row, columns[i]].mean()) for i in images})
+    by_K = []
+    for i in images:
+        e = evidence[i]
+        _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, torch.tensor([focus[i]]),
+                                       gamma=gamma, per_patch=True)
+        by_K.append(image_scores(table, reference[i], score)[:, 0])
+    K = float(K_fine[int(torch.argmin(torch.stack(by_K).sum(dim=0)))])
+    new_focus, new_mse = {}, {}
+    for i in images:
+        e = evidence[i]
+        _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, torch.tensor([K]), F_fine[i],
+                                       gamma=gamma, per_patch=True)
+        column = int(torch.argmin(image_scores(table, reference[i], score)[0]))
+        new_focus[i], new_mse[i] = float(F_fine[i][column]), float(table[0, column].mean())
+    return K, new_focus, new_mse
+
+
 def estimate_lenses(
     evidence: Mapping[int, ImageEvidence],
     groups: Mapping[int, int],
@@ -220,6 +260,8 @@ def estimate_lenses(
     refine: bool = True,
     score: str = "patch_log",
     search: str = "full",
+    refine_grid: bool = False,
+    refine_count: int = 9,
 ) -> dict[int, LensEstimate]:
     """K per lens group and focus per image (see the module docstring).
 
@@ -232,18 +274,23 @@ def estimate_lenses(
             0 turns the rule off.
         in_focus_tolerance: also in focus when the best blur improves the group's relative MSE by
             less than this fraction (0: off).
-        refine: a second pass on a finer (K, focus) grid around the first pass's best.
+        refine: a second pass on finer K and focus ladders around the first pass's best (:func:`_refine`).
         score: how candidates are compared (:func:`image_scores`): ``patch_log`` or ``mse``.
-        search: ``full``: every image of the group scores every (K, focus) candidate. ``fast``: the K
-            search uses :data:`FAST_SEARCH_IMAGES` images of the group (:func:`spread_subset`) and climbs
-            the K ladder from 0, stopping :data:`FAST_SEARCH_PATIENCE` worse rungs past the best; every
-            image then gets its focus (coarse, then refined) at the group's K.
+        search: ``full``: every image of the group scores every (K, focus) candidate. ``climb``: every
+            image, but the K ladder is climbed from 0 and the climb stops :data:`FAST_SEARCH_PATIENCE`
+            worse rungs past the best (the same result as ``full`` unless the group's score rises and
+            falls again higher up the ladder). ``fast``: the climb on :data:`FAST_SEARCH_IMAGES` images
+            of the group (:func:`spread_subset`); every other image then gets its focus (coarse, then
+            refined) at the group's K.
+        refine_grid: the second pass scores every pair of the finer ladders instead of one axis at a
+            time (:func:`_refine`).
     Returns:
         image index -> :class:`LensEstimate`.
     """
     if search not in SEARCHES:
         raise ValueError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
     fast = search == "fast"
+    climb = search in ("climb", "fast")
     members: dict[int, list[int]] = {}
     for index in evidence:
         members.setdefault(int(groups[index]), []).append(int(index))
@@ -273,27 +320,15 @@ def estimate_lenses(
                 best_rung, worse = rung, 0
             elif rung > best_rung:
                 worse += 1
-                if fast and worse >= FAST_SEARCH_PATIENCE:
+                if climb and worse >= FAST_SEARCH_PATIENCE:
                     break
         relative_gain = relative_gain_of(totals[best_rung], len(searched), score)
         K = float(K_c[best_rung])
         focus = {i: float(F_c[i][int(torch.argmin(scores[i][best_rung]))]) for i in searched}
         mse = {i: float(per_patch[i][best_rung][int(torch.argmin(scores[i][best_rung]))].mean()) for i in searched}
         if refine and K > 0:
-            K_fine = refined_K_candidates(K)
-            fine, F_fine = {}, {}
-            for i in searched:
-                e = evidence[i]
-                F_fine[i] = refined_focus_candidates(focus[i], F_c[i])
-                _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, F_fine[i], gamma=gamma,
-                                               per_patch=True)
-                fine[i] = (table, image_scores(table, reference[i], score))
-            row = int(torch.argmin(torch.stack([fine[i][1].min(dim=1).values for i in searched]).sum(dim=0)))
-            K = float(K_fine[row])
-            for i in searched:
-                column = int(torch.argmin(fine[i][1][row]))
-                focus[i] = float(F_fine[i][column])
-                mse[i] = float(fine[i][0][row, column].mean())
+            K, focus, mse = _refine(evidence, searched, K, focus, F_c, reference, gamma, score, refine_grid,
+                                    refine_count)
         mse_sharp = {i: float(reference[i].mean()) for i in searched}
         for i in images:
             if i in focus:

@@ -21,3 +21,6 @@ checkpoint:
   every_steps: 500
 lens:
   lr: 5.0e-2            # a short joint phase needs the lens to move faster than the paper's schedule
+  # the lens search renders these patches of every training image: 6 cost half of 12 and decided the same
+  # on the tuning seeds (docs/benchmarks.md, "Lens estimation")
+  init_patches: 6
