@@ -32,22 +32,22 @@ import torch
 #: and ``patches``, the evidence's patch count per image in place of ``lens.init_patches``).
 VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
+    "full": {"search": "full"},
     "fast": {"search": "fast"},
-    "climb": {"search": "climb"},
-    "patches6": {"patches": 6},
-    "patches6_climb": {"patches": 6, "search": "climb"},
-    "patches8_climb": {"patches": 8, "search": "climb"},
+    "refine_grid": {"refine_grid": True},
+    "refine_grid5": {"refine_grid": True, "refine_count": 5},
+    "full_grid": {"search": "full", "refine_grid": True},
+    "patches8_grid": {"patches": 8, "refine_grid": True},
+    "patches12_full": {"patches": 12, "search": "full"},
+    "patches12_grid": {"patches": 12, "refine_grid": True},
+    "patches12_fast_grid": {"patches": 12, "search": "fast", "refine_grid": True},
+    "patches12_full_grid": {"patches": 12, "search": "full", "refine_grid": True},  # the former default
     "mse": {"score": "mse"},
     "tolerance0": {"in_focus_tolerance": 0.0},
     "radius05": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 0.5},
     "radius075": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 0.75},
     "per_image": {"groups": "image"},
     "no_refine": {"refine": False},
-    "refine_grid": {"refine_grid": True},
-    "patches6_climb_grid": {"patches": 6, "search": "climb", "refine_grid": True},
-    "patches6_climb_grid5": {"patches": 6, "search": "climb", "refine_grid": True, "refine_count": 5},
-    "patches12": {"patches": 12},
-    "patches12_full": {"patches": 12, "search": "full"},
 }
 
 

@@ -38,9 +38,9 @@ BIN = Path(sys.executable).parent
 #: train.joint_warmup_steps key and the joint-phase rates of profile cpu / bench).
 PINNED_HASHES = [
     (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "36f857b469dec4eb"),
-    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "04f37b43730525a5"),
+    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "d1bb668e2cf14b20"),
     (["backbone=dsnerf", "method=nerf", "lens=focus_only", "profile=smoke"], "5efe02197935f529"),
-    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "98cefe06027b468c"),
+    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "3c5d40dc75665ef9"),
     (["data=triplet", "data.root=/x", "data.scene=y"], "bc581ce567e31ba3"),
     (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "3a84073eef30f0f3"),
     (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "0f0b2e8103af469e"),

@@ -11,7 +11,10 @@ train:
   steps: 1500
   pretrain_steps: 750
   lr_decay_steps: 1500
-  patch_size: 24          # 576 rays per joint step, about the 512 of a pretrain step
+  # 576 rays in every step of both phases: a joint step is one 24 x 24 patch, so NeRF and DoF-NeRF
+  # train on equal rays per step and the report's cost table compares like with like
+  batch_rays: 576
+  patch_size: 24
   anchor_stride: 8
   sparse_batch_rays: 128  # DS-NeRF's sparse-depth rays per step
 eval:
