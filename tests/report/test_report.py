@@ -110,7 +110,8 @@ def test_report_plots_cost_and_lens(tab6):
     assert "| 6 | deep | nerf | 100.00 | 125.00 | +25.0 |" in cost and "+10.0" in cost
     # the lens search alone (1.5 s = 15 ms of each of the 100 steps) and the overhead without it; rays per
     # step of NeRF (train.batch_rays) against DoF-NeRF's joint step (patch_size ** 2)
-    assert "| +25.0 | 1.50 | +10.0 | 512 | 576 |" in cost
+    assert "| +25.0 | 1.50 | +10.0 | 512 | 576 | no |" in cost  # so the overhead is not like with like
+    assert '"equal rays/step"' in cost
     assert "57.9 ms/step" in cost  # the paper's 6h26min / 400k
     lens = (out / "lens.md").read_text()
     assert "| 6 | deep | both | nerf | 1 | 0.125 | 0.0200 | yes |" in lens
@@ -228,3 +229,11 @@ def test_cells_that_differ_only_in_a_plain_key_are_separate_rows(tmp_path):
         assert f"| ours [train.lr={value}] |" in md and f"NeRF [train.lr={value}]" in md
     assert "Keys that vary between cells:" in md and "train.lr" in md
     assert md.count("Mean gain of both") == 1 and "2 scene(s)" in md  # one gain per configuration
+
+
+def test_equal_rays_needs_every_step_alike():
+    from dofnerf.report.cost import equal_rays
+
+    assert equal_rays(576, 576, 576) == "yes"
+    assert equal_rays(512, 512, 576) == "no" and equal_rays(576, 512, 576) == "no"
+    assert equal_rays(None, 576, 576) is None

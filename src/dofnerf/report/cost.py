@@ -58,6 +58,14 @@ def rays_per_step(metrics: MetricsRecord, *, joint: bool) -> Optional[int]:
     return int(rays) if rays else None
 
 
+def equal_rays(nerf: Optional[int], dof_pretrain: Optional[int], dof_joint: Optional[int]) -> Optional[str]:
+    """``yes`` when NeRF's steps and both phases of DoF-NeRF's train on as many rays (the overhead is
+    then like with like), ``no`` when they differ, None when a count is unknown."""
+    if nerf is None or dof_pretrain is None or dof_joint is None:
+        return None
+    return "yes" if nerf == dof_pretrain == dof_joint else "no"
+
+
 def overhead_percent(dof: Optional[float], base: Optional[float]) -> Optional[float]:
     """(dof / base - 1) * 100, None when either is unknown or base is not positive."""
     return (dof / base - 1.0) * 100.0 if dof is not None and base is not None and base > 0 else None
@@ -90,6 +98,8 @@ def cost_rows(tables: Sequence[TableRuns]) -> list[dict[str, Any]]:
             }
             row["nerf_rays_per_step"] = rays_per_step(b, joint=False)
             row["dof_joint_rays_per_step"] = rays_per_step(d, joint=True)
+            row["equal_rays"] = equal_rays(row["nerf_rays_per_step"], rays_per_step(d, joint=False),
+                                           row["dof_joint_rays_per_step"])
             row["lens_search_s"] = _num(d.lens_search_seconds)
             search_ms = (row["lens_search_s"] or 0.0) * 1000.0 / d.steps if d.steps else None
             row["dof_ms_per_step_without_search"] = (row["dof_ms_per_step"] - search_ms
@@ -113,6 +123,7 @@ COST_COLUMNS = [
     ("train overhead %", "train_overhead_pct", "+.1f"), ("lens search s", "lens_search_s", ".2f"),
     ("overhead without lens search %", "train_overhead_without_search_pct", "+.1f"),
     ("NeRF rays/step", "nerf_rays_per_step", "d"), ("DoF joint rays/step", "dof_joint_rays_per_step", "d"),
+    ("equal rays/step", "equal_rays", "s"),
     ("DoF pretrain ms/step", "dof_pretrain_step_ms", ".2f"),
     ("DoF joint ms/step", "dof_joint_step_ms", ".2f"), ("scatter probe ratio", "scatter_overhead_ratio", ".3f"),
     ("NeRF s/image", "nerf_s_per_image", ".3f"), ("DoF-NeRF s/image", "dof_s_per_image", ".3f"),
@@ -128,7 +139,8 @@ def render_cost_markdown(rows: Sequence[dict]) -> str:
         "ms/step = training seconds / steps over the whole run (both phases for DoF-NeRF, the lens search "
         "at the switch included; the scatter cost probe's timings are measurement and left out); lens "
         "search s is that search alone; the overhead compares like with like only where NeRF's rays per "
-        "step equal DoF-NeRF's joint rays per step (patch size squared); s/image = one all-in-focus test "
+        "step equal those of both DoF-NeRF phases (the joint step's: patch size squared), column "
+        "\"equal rays/step\" (`profile=bench` has 576 in every step); s/image = one all-in-focus test "
         "view. Peak memory is GPU memory on CUDA, process RSS on CPU.", "",
         f"Paper ({p['device']}, 400k steps): NeRF {p['nerf_ms_per_step']:.1f} ms/step, DoF-NeRF "
         f"{p['dof_ms_per_step']:.1f} ms/step ({overhead_percent(p['dof_ms_per_step'], p['nerf_ms_per_step']):+.1f}%); "
