@@ -217,8 +217,8 @@ def _refine(evidence, images, K: float, focus: dict, F_c: dict, reference: dict,
 
     ``grid=False`` (the default): one axis at a time, K first (every image at its coarse focus), then
     each image's focus at the refined K: 9 + 9 scatters of the evidence per image. ``grid=True``: every
-    (K, focus) pair of the two finer ladders, 9 x 9 per image (about 4.5 times the cost; the two agree to
-    within a step of the finer ladders on the tuning scenes, docs/benchmarks.md)."""
+    (K, focus) pair of the two finer ladders, 9 x 9 per image (4.5 times the scatters; on the tuning
+    seeds no better, docs/benchmarks.md "Lens estimation"). ``count``: the length of each finer ladder."""
     K_fine = refined_K_candidates(K, count=count)
     F_fine = {i: refined_focus_candidates(focus[i], F_c[i], count=count) for i in images}
     if grid:
@@ -259,7 +259,7 @@ def estimate_lenses(
     in_focus_tolerance: float = 0.0,
     refine: bool = True,
     score: str = "patch_log",
-    search: str = "full",
+    search: str = "climb",
     refine_grid: bool = False,
     refine_count: int = 9,
 ) -> dict[int, LensEstimate]:
@@ -284,6 +284,7 @@ def estimate_lenses(
             refined) at the group's K.
         refine_grid: the second pass scores every pair of the finer ladders instead of one axis at a
             time (:func:`_refine`).
+        refine_count: the length of each finer ladder of the second pass (9).
     Returns:
         image index -> :class:`LensEstimate`.
     """
