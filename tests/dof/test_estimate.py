@@ -204,15 +204,15 @@ def test_climb_scores_every_image_and_refines_one_axis_at_a_time(monkeypatch):
         calls.clear()
         estimate.estimate_lenses(evidence, {i: 0 for i in evidence}, gamma=2.0, patch_size=PATCH,
                                  in_focus_max_radius_px=0.5, search=search, refine_grid=refine_grid)
-        ladder = {ids[c[0]] for c in calls if (c[1], c[2]) == (9, 1)}  # the images that choose K
+        choose_K = {ids[c[0]] for c in calls if (c[1], c[2]) == (9, 1)}  # the images that choose K
         shapes = [(c[1], c[2]) for c in calls if ids[c[0]] == 0]
-        return ladder, shapes
+        return choose_K, shapes
 
-    ladder, shapes = searched("climb")
-    assert ladder == set(evidence)
+    choose_K, shapes = searched("climb")
+    assert choose_K == set(evidence)
     assert shapes[-2:] == [(9, 1), (1, 9)]  # K at the coarse focus, then focus at that K
-    ladder, _ = searched("fast")
-    assert ladder == set(estimate.spread_subset(sorted(evidence), estimate.FAST_SEARCH_IMAGES))
+    choose_K, _ = searched("fast")
+    assert choose_K == set(estimate.spread_subset(sorted(evidence), estimate.FAST_SEARCH_IMAGES))
     _, shapes = searched("full", refine_grid=True)
     assert shapes[-1] == (9, 9)
 
