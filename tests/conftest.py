@@ -1,4 +1,4 @@
-"""Test-wide settings: one torch thread per test process (2-core CI machine), deterministic seeds, and
+"""Test-wide settings: one torch thread per test process and per test (2-core CI machine), deterministic seeds, and
 one temporary cache for the built-in scenes of a test run (never the user's)."""
 
 import os
@@ -10,6 +10,16 @@ import pytest  # noqa: E402
 import torch  # noqa: E402
 
 torch.set_num_threads(1)
+
+
+@pytest.fixture(autouse=True)
+def _one_torch_thread():
+    """Every test starts on one torch thread: a run trained in this process sets its own count
+    (``threads``), and two test processes on two threads each on a 2-core machine spin-wait on each
+    other's cores (OpenMP) and run several times slower."""
+    yield
+    if torch.get_num_threads() != 1:
+        torch.set_num_threads(1)
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -5,13 +5,12 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
 from benchmarks import scaling
+from dofnerf.testing.cli import run_cli
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -82,8 +81,7 @@ def test_exponents_per_pair():
 @pytest.mark.slow
 def test_quick_run_writes_table_json_and_plot(tmp_path):
     out = tmp_path / "scaling"
-    proc = subprocess.run([sys.executable, "-m", "benchmarks.scaling", "--quick", "--pairs", "grid/dof",
-                           "--out", str(out)], cwd=REPO, capture_output=True, text=True, timeout=900)
+    proc = run_cli("benchmarks.scaling", "--quick", "--pairs", "grid/dof", "--out", str(out), cwd=REPO, timeout=900)
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     result = json.loads((out / "scaling.json").read_text())
     rows = result["rows"]

@@ -28,6 +28,7 @@ from dofnerf.config.schema import (
     TrainConfig,
 )
 from dofnerf.errors import USER_ERROR_EXIT_CODE, ConfigError
+from dofnerf.testing.cli import run_cli
 from dofnerf_dsnerf.config import DSNeRFConfig
 
 BIN = Path(sys.executable).parent
@@ -132,8 +133,7 @@ def test_train_cli_help_and_wrong_type(tmp_path):
     assert help_proc.returncode == 0, help_proc.stderr[-2000:]
     assert "lens.init_patches=6" in help_proc.stdout and "patches per image" in help_proc.stdout
     assert "method: dof, dof_paper, nerf\n" in help_proc.stdout  # the schemas are no options of their group
-    bad = subprocess.run([str(BIN / "dofnerf-train"), "train.lr=abc", f"output_root={tmp_path / 'runs'}"],
-                         capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    bad = run_cli("dofnerf.cli.train", "train.lr=abc", f"output_root={tmp_path / 'runs'}", cwd=tmp_path, timeout=300)
     assert bad.returncode == USER_ERROR_EXIT_CODE and "Traceback" not in bad.stderr
     assert bad.stderr.strip().splitlines() == [
         "error: train.lr: Value 'abc' of type 'str' could not be converted to Float (override train.lr=abc)"]

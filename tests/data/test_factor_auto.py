@@ -3,9 +3,6 @@ resize, and data=path's config messages."""
 
 from __future__ import annotations
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -16,6 +13,7 @@ from dofnerf.data.llff import BYTES_PER_PIXEL, auto_factor, image_sets, resolve_
 from dofnerf.data.llff_format import encode_poses_bounds
 from dofnerf.errors import ConfigError, DataError
 from dofnerf.io import write_png
+from dofnerf.testing.cli import run_cli
 
 
 def test_auto_factor_is_the_smallest_that_fits():
@@ -66,8 +64,8 @@ def test_data_path_without_root_is_one_message(tmp_path):
     cfg = compose(["data=path", "profile=smoke", "data.factor=0", f"data.root={tmp_path}"])
     with pytest.raises(ConfigError, match="data.factor"):
         validate_train_config(cfg)
-    run = subprocess.run([sys.executable, "-m", "dofnerf.cli.train", "data=path", "profile=smoke", "threads=1",
-                          f"output_root={tmp_path / 'runs'}"], capture_output=True, text=True, cwd=tmp_path)
+    run = run_cli("dofnerf.cli.train", "data=path", "profile=smoke", "threads=1", f"output_root={tmp_path / 'runs'}",
+                  cwd=tmp_path)
     lines = run.stderr.strip().splitlines()
     assert run.returncode == 2 and lines == [lines[-1]] and "data.root is not set" in lines[-1]
     assert "Traceback" not in run.stderr and "MissingMandatoryValue" not in run.stderr

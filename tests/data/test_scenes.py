@@ -5,8 +5,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -19,6 +17,7 @@ from dofnerf.data.scenes.generate import builtin_scene_path, generate_scene, sce
 from dofnerf.data.scenes.geometry import CompiledScene, Quad, Sphere, trace_reference
 from dofnerf.data.scenes.thinlens import Camera, ThinLens, render, render_adaptive, render_depth
 from dofnerf.errors import ConfigError, DataError
+from dofnerf.testing.cli import run_cli
 
 TINY = dict(width=16, height=12, num_views=3, lens_samples=16, aa_samples=4)
 
@@ -393,8 +392,7 @@ def test_synthetic_bad_parameters(tmp_path):
 
 @pytest.mark.slow
 def test_cli_user_error_is_one_line_exit_2(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "dofnerf.cli.scene", "name=nope", f"out={tmp_path / 'x'}"],
-                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    proc = run_cli("dofnerf.cli.scene", "name=nope", f"out={tmp_path / 'x'}", cwd=tmp_path, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().count("\n") == 0 and proc.stderr.startswith("error: name='nope'")
     assert sorted(p.name for p in tmp_path.iterdir()) == []  # no outputs/, no .log
@@ -402,11 +400,10 @@ def test_cli_user_error_is_one_line_exit_2(tmp_path):
 
 @pytest.mark.slow
 def test_cli_lists_and_writes(tmp_path):
-    proc = subprocess.run([sys.executable, "-m", "dofnerf.cli.scene", "list=true"], capture_output=True, text=True,
-                          cwd=tmp_path, timeout=120)
+    proc = run_cli("dofnerf.cli.scene", "list=true", cwd=tmp_path, timeout=120)
     assert proc.returncode == 0 and all(name in proc.stdout for name in SCENE_NAMES)
-    proc = subprocess.run([sys.executable, "-m", "dofnerf.cli.scene", "name=flat", "out=s", "width=16", "height=12",
-                           "views=2", "lens_samples=16"], capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    proc = run_cli("dofnerf.cli.scene", "name=flat", "out=s", "width=16", "height=12", "views=2", "lens_samples=16",
+                   cwd=tmp_path, timeout=120)
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "s" / "images" / "f4_obj" / "001.png").is_file()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["s"]

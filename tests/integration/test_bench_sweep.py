@@ -1,5 +1,5 @@
 """One built-in sweep end to end: ``dofnerf-train +sweep=bench/tab6 profile=smoke`` (8 cells) as a
-subprocess, then ``dofnerf-report``; a second launch skips every finished cell; the rerun command the
+command, then ``dofnerf-report``; a second launch skips every finished cell; the rerun command the
 report prints for a missing cell recreates exactly that cell."""
 
 from __future__ import annotations
@@ -13,15 +13,17 @@ from pathlib import Path
 
 import pytest
 
+from dofnerf.testing.cli import run_cli
+
 pytestmark = pytest.mark.slow
 
 TIMEOUT_S = 900
 
 
 def _run(args, cwd):
+    """``python -m *args`` (forked from the preloaded server: dofnerf.testing.cli)."""
     env = dict(os.environ, OMP_NUM_THREADS="1", HYDRA_FULL_ERROR="1")
-    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=TIMEOUT_S)
+    return run_cli(*args, cwd=cwd, env=env, timeout=TIMEOUT_S)
 
 
 def test_bench_tab6_smoke_sweep_and_report(tmp_path):

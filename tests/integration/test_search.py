@@ -4,8 +4,6 @@
 from __future__ import annotations
 
 import os
-import subprocess
-import sys
 
 import pytest
 from omegaconf import OmegaConf
@@ -13,6 +11,7 @@ from omegaconf import OmegaConf
 from dofnerf.config import compose, config_hash
 from dofnerf.errors import ConfigError
 from dofnerf.runs.objective import scene_config, search_scenes
+from dofnerf.testing.cli import run_cli
 
 pytestmark = pytest.mark.slow
 
@@ -31,11 +30,10 @@ def test_search_scenes_and_the_per_scene_configs():
 
 def test_an_optuna_search_of_eight_trials_writes_its_best_parameters(tmp_path):
     out_root = tmp_path / "runs"
-    cmd = [sys.executable, "-m", "dofnerf.cli.train", "+sweep=search/lens", "profile=smoke", "hydra.sweeper.n_trials=8",
+    cmd = ["dofnerf.cli.train", "+sweep=search/lens", "profile=smoke", "hydra.sweeper.n_trials=8",
            "search.scenes=[proc-0]", f"output_root={out_root}", "threads=1", "trainer.enable_progress_bar=false",
            "hydra/job_logging=disabled"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path, timeout=900,
-                          env=dict(os.environ, OMP_NUM_THREADS="1"))
+    proc = run_cli(*cmd, cwd=tmp_path, timeout=900, env=dict(os.environ, OMP_NUM_THREADS="1"))
     assert proc.returncode == 0, proc.stderr[-3000:]
     results = OmegaConf.load(out_root / "sweeps" / "search" / "lens" / "optimization_results.yaml")
     assert set(results.best_params) == {"lens.lr", "lens.init_in_focus_max_radius_px"}

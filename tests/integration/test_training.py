@@ -4,10 +4,8 @@ frozen-flag ablations, metrics.json, eval and render CLIs."""
 from __future__ import annotations
 
 import json
-import os
 import re
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -16,6 +14,7 @@ from omegaconf import OmegaConf
 
 from dofnerf.config import compose
 from dofnerf.runs.run import train_run
+from dofnerf.testing.cli import run_cli
 
 from .conftest import smoke_overrides
 
@@ -197,10 +196,9 @@ def test_legacy_units_run(tmp_path):
     assert all(r["units"] == "legacy" for r in metrics["lens"]["per_image"])
 
 
-def _cli(*args: str, cwd: Path, env_extra: dict | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ)
-    env.update(env_extra or {})
-    return subprocess.run([sys.executable, "-m", *args], cwd=cwd, capture_output=True, text=True, env=env, timeout=600)
+def _cli(module: str, *args: str, cwd: Path) -> subprocess.CompletedProcess:
+    """``python -m module *args`` (forked from the preloaded server: dofnerf.testing.cli)."""
+    return run_cli(module, *args, cwd=cwd, timeout=600)
 
 
 @pytest.mark.slow

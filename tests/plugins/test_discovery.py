@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+import dofnerf.cli.plugins as plugins_cli
 import dofnerf.plugins as plugins_module
 from dofnerf.config import compose, instantiate
 from dofnerf.errors import ConfigError
@@ -68,7 +69,7 @@ def test_discovery_imports_no_plugin_code():
 
 
 @pytest.mark.slow
-def test_cli_lists_plugins_with_import_check():
+def test_cli_lists_plugins_with_import_check(capsys):
     need("dofnerf-dsnerf")
     need("dofnerf-example")
     out = run([str(BIN / "dofnerf-plugins"), "--json"])
@@ -82,10 +83,15 @@ def test_cli_lists_plugins_with_import_check():
     assert rows["example"]["distribution"] == "dofnerf-example" and rows["example"]["version"] == "0.1.0"
     # exit status: 0 exactly when every discovered plugin imports
     assert out.returncode == (0 if all(r["ok"] for r in rows.values()) else 1)
-    table = run([str(BIN / "dofnerf-plugins")])
-    header = table.stdout.splitlines()[0].split()
+    # the table (its checks in this process: the isolated ones are what the JSON run above went through)
+    from dofnerf.cli.plugins import main
+
+    assert main(["--in-process"]) == out.returncode
+    table = capsys.readouterr().out
+    header = table.splitlines()[0].split()
     assert header[:3] == ["name", "distribution", "version"] and "package" in header
-    assert any(line.startswith("dsnerf ") and "dofnerf_dsnerf.conf" in line for line in table.stdout.splitlines())
+    assert any(line.startswith("dsnerf ") and "dofnerf_dsnerf.conf" in line for line in table.splitlines())
+    assert sum(" ok (ok: " in line for line in table.splitlines()) == sum(r["ok"] for r in rows.values())
 
 
 @pytest.fixture
@@ -95,7 +101,11 @@ def broken_plugin(tmp_path, monkeypatch):
     monkeypatch.syspath_prepend(str(tmp_path))
     real = plugins_module.discover_plugins
     fake = PluginInfo(BROKEN_NAME, "dofnerf-broken", "0.0.1", BROKEN_CONF)
-    monkeypatch.setattr(plugins_module, "discover_plugins", lambda: sorted([*real(), fake], key=lambda i: i.name))
+    def with_broken():
+        return sorted([*real(), fake], key=lambda i: i.name)
+
+    monkeypatch.setattr(plugins_module, "discover_plugins", with_broken)
+    monkeypatch.setattr(plugins_cli, "discover_plugins", with_broken)  # its own name, bound at import
     sys.modules.pop(BROKEN_IMPL, None)
     yield fake
     sys.modules.pop(BROKEN_IMPL, None)

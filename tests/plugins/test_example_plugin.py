@@ -4,14 +4,12 @@ discovered, composes through Hydra with its own profile file, passes the contrac
 import importlib.metadata as md
 import json
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
 from dofnerf.config import compose, instantiate
 from dofnerf.testing import check_backbone
+from dofnerf.testing.cli import run_cli
 
 
 def test_example_plugin_is_installed():
@@ -34,11 +32,9 @@ def test_trains_through_the_cli(tmp_path):
 
     scene = write_plane_scene(tmp_path / "scene")
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    out = subprocess.run(
-        [str(Path(sys.executable).parent / "dofnerf-train"), "backbone=example", "profile=smoke", "data.kind=path",
-         f"data.root={scene}", f"output_root={tmp_path / 'runs'}", "trainer.enable_progress_bar=false", "threads=1"],
-        capture_output=True, text=True, timeout=120, env=env,
-    )
+    out = run_cli("dofnerf.cli.train", "backbone=example", "profile=smoke", "data.kind=path", f"data.root={scene}",
+                  f"output_root={tmp_path / 'runs'}", "trainer.enable_progress_bar=false", "threads=1",
+                  timeout=120, env=env)
     assert out.returncode == 0, out.stderr[-3000:]
     metrics = json.loads(next((tmp_path / "runs").rglob("metrics.json")).read_text())
     assert metrics["status"] == "finished"

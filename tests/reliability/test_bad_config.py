@@ -2,8 +2,9 @@
 work with a message naming the key, and a hypothesis fuzz of config values never escapes as anything
 but a ConfigError.
 
-Subprocess cases (the real CLI, ~5 s of start-up each) are kept to eight; every invalid number is also
-checked in-process (compose + train_run), where it costs milliseconds.
+Command cases (the real CLI, as ``python -m dofnerf.cli.train``, forked from dofnerf.testing.cli's
+preloaded server) are kept to eight; every invalid number is also checked in-process (compose +
+train_run), where it costs milliseconds.
 """
 
 from __future__ import annotations
@@ -12,7 +13,6 @@ import copy
 import math
 import os
 import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -24,6 +24,7 @@ from omegaconf.errors import ValidationError
 from dofnerf.config import compose, validate_train_config
 from dofnerf.errors import USER_ERROR_EXIT_CODE, ConfigError
 from dofnerf.runs.run import train_run
+from dofnerf.testing.cli import run_cli
 
 from tests.integration.conftest import smoke_overrides
 
@@ -33,11 +34,8 @@ CLI_TIMEOUT_S = 300
 def _cli(out_root: Path, *overrides: str) -> subprocess.CompletedProcess:
     env = {k: v for k, v in os.environ.items() if k != "HYDRA_FULL_ERROR"}
     env["OMP_NUM_THREADS"] = "1"
-    return subprocess.run(
-        [sys.executable, "-m", "dofnerf.cli.train", *smoke_overrides(out_root), "threads=1",
-         "hydra/job_logging=disabled", *overrides],
-        capture_output=True, text=True, env=env, timeout=CLI_TIMEOUT_S, cwd=out_root.parent,
-    )
+    return run_cli("dofnerf.cli.train", *smoke_overrides(out_root), "threads=1", "hydra/job_logging=disabled",
+                   *overrides, env=env, timeout=CLI_TIMEOUT_S, cwd=out_root.parent)
 
 
 def _no_work_done(root: Path) -> None:
@@ -200,6 +198,19 @@ def _must_reject(key: str, value) -> bool:
             return True
         return spec[0] == "int" or not math.isfinite(number) or number < 0
     return True
+
+
+@pytest.mark.parametrize("key", ["data.factor", "data.kind", "data.root", "data.sharp_every", "method.dof",
+                                 "train.adam_betas", "train.ema_decay"])
+def test_an_unresolvable_interpolation_on_a_key_the_checks_branch_on_is_a_config_error(tmp_path, key):
+    """The keys that decide which checks run are read as carefully as the numbers: ``${nope}`` on any of
+    them is one ConfigError naming the key (found by the fuzz below on data.factor)."""
+    cfg = compose(smoke_overrides(tmp_path))
+    OmegaConf.update(cfg, key, "${nope}", force_add=True)
+    if key == "data.root":
+        OmegaConf.update(cfg, "data.kind", "path")
+    with pytest.raises(ConfigError, match=f"^{key}: cannot resolve its value"):
+        validate_train_config(cfg)
 
 
 @pytest.fixture(scope="module")

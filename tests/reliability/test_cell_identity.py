@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import json
 import os
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -18,6 +16,7 @@ from dofnerf.config import compose, config_differences, config_hash, run_name_su
 from dofnerf.errors import DofnerfError
 from dofnerf.runs.folder import RUN_CONFIG_FILE, check_checkpoint, resolve_run_dir, run_identity
 from dofnerf.runs.run import train_run
+from dofnerf.testing.cli import run_cli
 
 BASE = ("profile=smoke", "trainer.enable_progress_bar=false", "threads=1")
 
@@ -95,10 +94,10 @@ def test_a_checkpoint_of_another_configuration_is_never_resumed(tmp_path):
 @pytest.mark.slow
 def test_a_sweep_over_a_plain_key_trains_one_cell_per_value_and_a_relaunch_trains_nothing(tmp_path):
     out_root = tmp_path / "runs"
-    cmd = [sys.executable, "-m", "dofnerf.cli.train", "-m", "method=dof", *BASE, "train.lr=1e-3,5e-3",
+    cmd = ["dofnerf.cli.train", "-m", "method=dof", *BASE, "train.lr=1e-3,5e-3",
            "method.gamma=2,4", f"output_root={out_root}", "hydra/job_logging=disabled"]
     env = dict(os.environ, OMP_NUM_THREADS="1")
-    first = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
+    first = run_cli(*cmd, env=env, cwd=tmp_path, timeout=600)
     assert first.returncode == 0, first.stderr[-3000:]
     metrics = sorted(out_root.rglob("metrics.json"))
     assert len(metrics) == 4
@@ -107,7 +106,7 @@ def test_a_sweep_over_a_plain_key_trains_one_cell_per_value_and_a_relaunch_train
     assert {(r["config"]["train"]["lr"], r["config"]["method"]["gamma"]) for r in records} == {
         (1e-3, 2.0), (1e-3, 4.0), (5e-3, 2.0), (5e-3, 4.0)}
     assert len({r["metrics"]["psnr"] for r in records}) == 4  # four trainings, not one reported four times
-    again = subprocess.run(cmd, capture_output=True, text=True, env=env, cwd=tmp_path, timeout=600)
+    again = run_cli(*cmd, env=env, cwd=tmp_path, timeout=600)
     assert again.returncode == 0
     text = again.stdout + again.stderr
     assert text.count("already finished") == 4 and "lens init" not in text  # nothing trained

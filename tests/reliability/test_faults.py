@@ -18,6 +18,7 @@ import torch
 from dofnerf.config import compose
 from dofnerf.io import atomic_write_bytes
 from dofnerf.runs.run import train_run
+from dofnerf.testing.cli import run_cli, start_cli
 from dofnerf.train.watchdog import NonFiniteError, first_nonfinite
 
 from tests.integration.conftest import smoke_overrides
@@ -77,8 +78,9 @@ def test_watchdog_stops_on_first_nonfinite_gradient(tmp_path, monkeypatch):
 
 
 def _train_cmd(tmp_path: Path, *extra: str) -> list[str]:
+    """The module and arguments of ``python -m dofnerf.cli.train`` for the kill test."""
     return [
-        sys.executable, "-m", "dofnerf.cli.train", *smoke_overrides(tmp_path),
+        "dofnerf.cli.train", *smoke_overrides(tmp_path),
         "train.steps=40", "train.pretrain_steps=20", "checkpoint.every_steps=5", "eval.curve_every=10",
         "trainer.deterministic=true", "hydra/job_logging=disabled", *extra,
     ]
@@ -114,7 +116,10 @@ def _assert_bit_equal(a, b, where: str) -> None:
 def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
     env = dict(os.environ)
     ref_root, kill_root = tmp_path / "ref", tmp_path / "killed"
-    ref = subprocess.run(_train_cmd(ref_root), capture_output=True, text=True, env=env, timeout=600)
+    # the reference in a fresh interpreter, the killed and resumed runs forked from dofnerf.testing.cli's
+    # preloaded server: bit-equal results also show that the two ways of starting a command agree
+    ref = subprocess.run([sys.executable, "-m", *_train_cmd(ref_root)], capture_output=True, text=True, env=env,
+                         timeout=600)
     assert ref.returncode == 0, ref.stderr[-3000:]
     ref_metrics = json.loads(next(ref_root.rglob("metrics.json")).read_text())
 
@@ -122,7 +127,7 @@ def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
     kills = 0
     early_copy = None
     for target in sorted(rng.sample(range(6, 36), 3)):
-        proc = subprocess.Popen(_train_cmd(kill_root), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+        proc = start_cli(*_train_cmd(kill_root), env=env)
         deadline = time.time() + 300
         while time.time() < deadline and _last_step(kill_root) < target and proc.poll() is None:
             time.sleep(0.05)
@@ -138,7 +143,7 @@ def test_sigkill_at_random_steps_then_resume_matches_uninterrupted(tmp_path):
               f"the rerun resumes from step {lost} (checkpoint every 5 steps)")
         assert target - lost < 5 + 5  # at most one checkpoint interval (plus polling slack) is lost
     assert kills >= 2
-    final = subprocess.run(_train_cmd(kill_root), capture_output=True, text=True, env=env, timeout=600)
+    final = run_cli(*_train_cmd(kill_root), env=env, timeout=600)
     assert final.returncode == 0, final.stderr[-3000:]
     metrics = json.loads(next(kill_root.rglob("metrics.json")).read_text())
     assert metrics["steps"] == ref_metrics["steps"] == 40
@@ -168,10 +173,7 @@ def test_corrupt_checkpoint_gets_a_clear_message(tmp_path):
     run_dir = Path(str(cfg.hydra.run.dir))
     (run_dir / "checkpoints").mkdir(parents=True)
     (run_dir / "checkpoints" / "last.ckpt").write_bytes(b"not a checkpoint")
-    proc = subprocess.run(
-        [sys.executable, "-m", "dofnerf.cli.train", *smoke_overrides(tmp_path), "hydra/job_logging=disabled"],
-        capture_output=True, text=True, timeout=600,
-    )
+    proc = run_cli("dofnerf.cli.train", *smoke_overrides(tmp_path), "hydra/job_logging=disabled", timeout=600)
     assert proc.returncode == 2
     assert "last.ckpt" in proc.stderr and "corrupt" in proc.stderr and "Traceback" not in proc.stderr
 

@@ -14,11 +14,12 @@ import os
 import shutil
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+
+from dofnerf.testing.cli import run_cli, start_cli
 
 pytestmark = pytest.mark.slow
 
@@ -26,7 +27,8 @@ SWEEP_TIMEOUT_S = 600
 
 
 def _sweep_cmd(out_root: Path, *params: str) -> list[str]:
-    return [sys.executable, "-m", "dofnerf.cli.train", "-m", *params, "profile=smoke", f"output_root={out_root}",
+    """The module and arguments of ``python -m dofnerf.cli.train -m ...`` (run with dofnerf.testing.cli)."""
+    return ["dofnerf.cli.train", "-m", *params, "profile=smoke", f"output_root={out_root}",
             "threads=1", "trainer.enable_progress_bar=false", "hydra/job_logging=disabled"]
 
 
@@ -47,7 +49,7 @@ def _cell(out_root: Path, method: str, seed: int) -> Path:
 
 
 def _run(cmd: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=_env(), cwd=cwd, timeout=SWEEP_TIMEOUT_S)
+    proc = run_cli(*cmd, env=_env(), cwd=cwd, timeout=SWEEP_TIMEOUT_S)
     assert proc.returncode == 0, (proc.stdout + proc.stderr)[-3000:]
     return proc
 
@@ -91,7 +93,7 @@ def test_sweep_killed_mid_cell_then_rerun(tmp_path):
     out_root = tmp_path / "runs"
     cmd = _sweep_cmd(out_root, "method=nerf,dof")
     first, second = _cell(out_root, "nerf", 0), _cell(out_root, "dof", 0)
-    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=_env(), cwd=tmp_path)
+    proc = start_cli(*cmd, env=_env(), cwd=tmp_path)
     deadline = time.time() + SWEEP_TIMEOUT_S
     while time.time() < deadline and proc.poll() is None and not (first / "metrics.json").is_file():
         time.sleep(0.05)

@@ -4,8 +4,10 @@ plots, cost and lens tables, and the CLI's user errors."""
 from __future__ import annotations
 
 import csv
+import dataclasses
 import io
 import os
+import shutil
 from pathlib import Path
 
 import pytest
@@ -40,16 +42,26 @@ def _metrics(key, psnr, ssim, lpips, *, train_seconds=10.0, steps=100, render=0.
     }
 
 
-@pytest.fixture()
-def tab6(tmp_path):
-    """A launched bench/tab6 sweep: 8 cells, 5 finished, 1 started without metrics.json, 2 not run."""
-    out_root = tmp_path / "runs"
-    task = ["+sweep=bench/tab6", "profile=smoke", f"output_root={out_root}"]
-    cfg = compose(task)
+@pytest.fixture(scope="module")
+def tab6_layout(tmp_path_factory):
+    """The launched bench/tab6 sweep's folder (its multirun.yaml) and its 8 expected cells, composed once
+    per module (composing a cell takes a few tenths of a second); each test copies it."""
+    out_root = tmp_path_factory.mktemp("tab6") / "runs"
+    cfg = compose(["+sweep=bench/tab6", "profile=smoke", f"output_root={out_root}"])
     table_dir = Path(cfg.hydra.sweep.dir)
     table_dir.mkdir(parents=True)
     OmegaConf.save(cfg, table_dir / "multirun.yaml")  # what Hydra's sweeper writes
-    cells = {c.key: c for c in expected_cells(read_multirun(table_dir / "multirun.yaml"), table_dir)}
+    return out_root, table_dir, expected_cells(read_multirun(table_dir / "multirun.yaml"), table_dir)
+
+
+@pytest.fixture()
+def tab6(tmp_path, tab6_layout):
+    """A launched bench/tab6 sweep: 8 cells, 5 finished, 1 started without metrics.json, 2 not run."""
+    template_root, template_dir, template_cells = tab6_layout
+    table_dir = tmp_path / "runs" / template_dir.relative_to(template_root)
+    shutil.copytree(template_dir, table_dir)
+    cells = {c.key: dataclasses.replace(c, run_dir=table_dir / c.run_dir.relative_to(template_dir))
+             for c in template_cells}
     assert len(cells) == 8
     by = {(k.scene, k.row): k for k in cells}
     lens = {"per_image": [{"index": 1, "kind": "f4_bak", "K": 7.0, "focus_disparity": 0.1, "K_true": 8.0,

@@ -1,23 +1,27 @@
-"""End to end: ``dofnerf-train backbone=dsnerf profile=smoke data.sparse_points=groundtruth`` (subprocess)."""
+"""End to end: ``dofnerf-train backbone=dsnerf profile=smoke data.sparse_points=groundtruth`` (the command,
+as ``python -m dofnerf.cli.train``, forked from dofnerf.testing.cli's preloaded server)."""
 
 import csv
 import json
 import math
 import os
-import subprocess
-import sys
-from pathlib import Path
 
 import pytest
 
-BIN = Path(sys.executable).parent
+from dofnerf.testing.cli import run_cli
 
 
-def train(args, tmp_path, timeout=120):
-    env = dict(os.environ, OMP_NUM_THREADS="1", DOFNERF_CACHE=str(tmp_path / "cache"))
-    cmd = [str(BIN / "dofnerf-train"), "backbone=dsnerf", "profile=smoke", f"output_root={tmp_path / 'runs'}",
-           "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1", "threads=1", *args]
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=env)
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory):
+    """One scene cache for this module's runs (never the user's): the built-in scene is generated once."""
+    return tmp_path_factory.mktemp("dsnerf-cache")
+
+
+def train(args, tmp_path, cache, timeout=120):
+    env = dict(os.environ, OMP_NUM_THREADS="1", DOFNERF_CACHE=str(cache))
+    return run_cli("dofnerf.cli.train", "backbone=dsnerf", "profile=smoke", f"output_root={tmp_path / 'runs'}",
+                   "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1", "threads=1", *args,
+                   timeout=timeout, env=env)
 
 
 @pytest.fixture
@@ -42,19 +46,19 @@ def _check_run(out, tmp_path):
 
 
 @pytest.mark.slow
-def test_smoke_train_on_a_folder_scene(scene, tmp_path):
-    out = train(["data.kind=path", f"data.root={scene}", "data.sparse_points=groundtruth"], tmp_path)
+def test_smoke_train_on_a_folder_scene(scene, tmp_path, cache):
+    out = train(["data.kind=path", f"data.root={scene}", "data.sparse_points=groundtruth"], tmp_path, cache)
     _check_run(out, tmp_path)
 
 
 @pytest.mark.slow
-def test_smoke_train_on_the_builtin_scene(tmp_path):
-    _check_run(train(["data.sparse_points=groundtruth"], tmp_path, timeout=300), tmp_path)
+def test_smoke_train_on_the_builtin_scene(tmp_path, cache):
+    _check_run(train(["data.sparse_points=groundtruth"], tmp_path, cache, timeout=300), tmp_path)
 
 
 @pytest.mark.slow
-def test_without_sparse_points_one_clear_error(scene, tmp_path):
-    out = train(["data.kind=path", f"data.root={scene}", "data.sparse_points=none"], tmp_path)
+def test_without_sparse_points_one_clear_error(scene, tmp_path, cache):
+    out = train(["data.kind=path", f"data.root={scene}", "data.sparse_points=none"], tmp_path, cache)
     assert out.returncode == 2, out.stdout[-2000:] + out.stderr[-2000:]
     assert "Traceback" not in out.stderr
     assert "needs sparse depth" in out.stderr and "data.sparse_points=groundtruth" in out.stderr

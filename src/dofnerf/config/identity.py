@@ -35,7 +35,6 @@ RUN_NAME_SILENT_KEYS = frozenset({
     "data", "data.scene", "method", "backbone", "lens", "profile", "seed", "sweep", "experiment", "cell",
     "launcher", "trainer.enable_progress_bar", "train.stop_at_step", *HASH_EXCLUDED_KEYS,
 })
-#: Longest readable override part of a run folder's name (characters); the hash keeps longer ones apart.
 #: Significant digits of a float value in the readable part of a run folder's name.
 RUN_NAME_FLOAT_DIGITS = 4
 #: Longest readable override part of a run folder's name (characters); the hash keeps longer ones apart.

@@ -84,8 +84,8 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_positive_float(cfg, "train.adam_eps", allow_none=True)
     ema = require_positive_float(cfg, "train.ema_decay", allow_zero=True, allow_none=True)
     if ema is not None and ema >= 1.0:
-        raise ConfigError(f"train.ema_decay={cfg.train.ema_decay!r}: expected a decay in [0, 1) or null (off)")
-    betas = cfg.train.adam_betas
+        raise ConfigError(f"train.ema_decay={ema!r}: expected a decay in [0, 1) or null (off)")
+    betas = _get(cfg, "train.adam_betas")
     if betas is not None:
         ok = OmegaConf.is_list(betas) and len(betas) == 2 and all(
             isinstance(b, (int, float)) and not isinstance(b, bool) and 0.0 <= float(b) < 1.0 for b in betas
@@ -99,26 +99,27 @@ def validate_train_config(cfg: DictConfig) -> None:
     require_positive_int(cfg, "checkpoint.every_steps")
     require_choice(cfg, "eval.lpips_net", ["alex", "vgg"])
     require_positive_int(cfg, "data.holdout")
-    if cfg.data.kind in ("path", "folder") and (OmegaConf.is_missing(cfg.data, "root") or cfg.data.get("root") in (None, "", "???")):
+    kind = _get(cfg, "data.kind")
+    if kind in ("path", "folder") and (OmegaConf.is_missing(cfg.data, "root") or _get(cfg, "data.root") in (None, "", "???")):
         raise ConfigError(
             "data.root is not set: "
             + ("data=path needs the scene folder, e.g. dofnerf-train data=path data.root=/path/to/scene "
-               "(a folder with poses_bounds.npy and images/, as dofnerf-colmap writes)" if cfg.data.kind == "path"
+               "(a folder with poses_bounds.npy and images/, as dofnerf-colmap writes)" if kind == "path"
                else "point it at the folder that holds your scenes (data.root=/path/to/dataset, or export DOFNERF_DATA=...)")
         )
-    if cfg.data.get("factor") != "auto":
+    if _get(cfg, "data.factor") != "auto":
         require_positive_int(cfg, "data.factor")
     else:
         require_positive_float(cfg, "data.max_image_memory_mb")
-    if cfg.data.get("sharp_every") is not None:
+    if _get(cfg, "data.sharp_every") is not None:
         require_positive_int(cfg, "data.sharp_every")
     require_choice(cfg, "data.train_mix", ["alternate", "f4_obj", "f4_bak", "f11"])
-    if cfg.data.kind == "builtin":
+    if kind == "builtin":
         if not is_builtin_scene(str(_get(cfg, "data.scene"))):
             require_choice(cfg, "data.scene", [*SCENE_NAMES, "proc-<seed>"])
         for key in ("data.width", "data.height", "data.num_views"):
             require_positive_int(cfg, key)
-    if cfg.method.dof:
+    if _get(cfg, "method.dof"):
         require_positive_float(cfg, "method.gamma")
         require_choice(cfg, "method.units", ["physical", "legacy"])
         require_positive_float(cfg, "method.in_focus_radius_px", allow_zero=True)

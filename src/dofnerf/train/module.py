@@ -32,7 +32,7 @@ from dofnerf.train.ema import ParameterEMA
 from dofnerf.train.lens_search import initial_lens_values, max_radius_px, search_lens
 from dofnerf.train.optim import build_optimizer, set_learning_rates
 from dofnerf.train.step_plan import JOINT_RAYS, in_focus_images, plan_step, seed_step_rng, step_seed
-from dofnerf.train.timing import probe_scatter_cost, probe_steps, sync
+from dofnerf.train.timing import probe_repeats, probe_scatter_cost, probe_steps, sync
 from dofnerf.train.watchdog import check_step
 
 
@@ -104,6 +104,7 @@ class DofNerfModule(L.LightningModule):
         self.probe_seconds = 0.0
         self._probe_inputs = None
         self._probe_at = probe_steps(cfg.train.steps, cfg.train.pretrain_steps)
+        self._probe_repeats = probe_repeats(cfg.train.steps, cfg.train.pretrain_steps)
 
     # ------------------------------------------------------------------------------------------------
     # optimiser: one param group per named group of the backbone, plus "lens" (train/optim.py)
@@ -176,7 +177,8 @@ class DofNerfModule(L.LightningModule):
             if step in self._probe_at:
                 # at a few joint steps, time the same step with and without the scatter (a ratio in one run)
                 probe_started = time.perf_counter()
-                with_ms, without_ms = probe_scatter_cost(self, *self._probe_inputs, self.scatter_patch)
+                with_ms, without_ms = probe_scatter_cost(self, *self._probe_inputs, self.scatter_patch,
+                                                         self._probe_repeats)
                 self.probe_seconds += time.perf_counter() - probe_started
                 self._record("probe_with_scatter_ms", with_ms)
                 self._record("probe_without_scatter_ms", without_ms)

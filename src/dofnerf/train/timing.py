@@ -16,7 +16,8 @@ import torch.nn.functional as F
 from torch import Tensor
 
 #: Where in the joint phase the scatter cost probe runs (fractions of its length), and how many paired
-#: with / without repeats it times at each (metrics.json reports the median ratio over all of them).
+#: with / without repeats it times at each at most (metrics.json reports the median ratio over all of
+#: them; :func:`probe_repeats` gives fewer to a joint phase too short to carry them).
 PROBE_FRACTIONS = (0.1, 0.3, 0.5, 0.7, 0.9)
 PROBE_REPEATS = 7
 
@@ -40,8 +41,17 @@ def probe_steps(steps: int, pretrain_steps: int) -> set[int]:
     return {int(pretrain_steps) + int(joint_steps * f) for f in PROBE_FRACTIONS}
 
 
+def probe_repeats(steps: int, pretrain_steps: int) -> int:
+    """Paired repeats of the scatter cost probe at each probe step: :data:`PROBE_REPEATS`, fewer (at
+    least one) where the probe's 2 x repeats x len(:data:`PROBE_FRACTIONS`) extra forward + backward
+    passes would outnumber the joint phase's own steps, so that measuring never costs more than
+    training (a 70-step joint phase and longer gets all 7; a 6-step smoke run gets 1)."""
+    joint_steps = max(0, int(steps) - int(pretrain_steps))
+    return max(1, min(PROBE_REPEATS, joint_steps // (2 * len(PROBE_FRACTIONS))))
+
+
 def probe_scatter_cost(module, batch: dict, target: Tensor,
-                       scatter_patch: Callable[..., tuple[dict, bool]]) -> tuple[float, float]:
+                       scatter_patch: Callable[..., tuple[dict, bool]], repeats: int = PROBE_REPEATS) -> tuple[float, float]:
     """Median milliseconds of one joint step's forward + backward with and without the scatter.
 
     Args:
@@ -49,14 +59,15 @@ def probe_scatter_cost(module, batch: dict, target: Tensor,
         batch: the step's patch batch (``rays`` of a P x P patch, ``image_index``).
         target: (P * P, 3) the patch's colours.
         scatter_patch: ``(output, image_index, height, width) -> (colours, ran)``, the module's scatter.
+        repeats: paired with / without repeats (:func:`probe_repeats`).
     Returns:
-        (with scatter, without scatter), each the median over :data:`PROBE_REPEATS` paired repeats.
+        (with scatter, without scatter), each the median over ``repeats`` paired repeats.
     """
     device = module.device
     rays = batch["rays"].to(device)
     P = int(round(math.sqrt(len(rays))))
     with_ms, without_ms = [], []
-    for _ in range(PROBE_REPEATS):
+    for _ in range(int(repeats)):
         for use_scatter, bucket in ((True, with_ms), (False, without_ms)):
             sync(device)
             t0 = time.perf_counter()

@@ -1,5 +1,7 @@
 # @package _global_
-# Seconds, for tests: both phases, a few steps each.
+# Seconds, for tests: both phases, a few steps each, on one torch thread (its batches are too small to
+# gain from more, and a test suite runs one process per core).
+threads: 1
 train:
   steps: 12
   pretrain_steps: 6
