@@ -46,8 +46,9 @@ def test_an_uncaught_exception_prints_its_traceback_and_exits_one(tmp_path):
 
 
 def test_the_given_environment_and_threads_are_the_childs():
-    env = dict(os.environ, DOFNERF_PROBE="yes", OMP_NUM_THREADS="3")
-    check = "import os, torch; assert os.environ['DOFNERF_PROBE'] == 'yes'; assert torch.get_num_threads() == 3"
+    env = dict(os.environ, DOFNERF_PROBE="yes", OMP_NUM_THREADS="2")  # the tests' processes have 1
+    threads = min(2, os.cpu_count())  # a fresh torch takes at most one thread per core
+    check = f"import os, torch; assert os.environ['DOFNERF_PROBE'] == 'yes'; assert torch.get_num_threads() == {threads}"
     assert run_cli("timeit", "-n", "1", "-r", "1", check, env=env).returncode == 0
     env.pop("DOFNERF_PROBE")
     proc = run_cli("timeit", "-n", "1", "-r", "1", check, env=env)

@@ -17,7 +17,8 @@ variables (:data:`STARTUP_VARIABLES`, such as ``PYTHONPATH``), and the OpenMP ru
 ``OMP_NUM_THREADS`` when the server loaded it. A call whose environment changes a start-up variable
 therefore runs as a real subprocess, and so does every call when ``DOFNERF_TEST_SUBPROCESS=1`` is set
 (to check that a suite passes the same way with fresh interpreters). ``OMP_NUM_THREADS`` of the given
-environment is applied with ``torch.set_num_threads``.
+environment is applied with ``torch.set_num_threads``, at most one thread per core as torch does at
+start-up.
 
     proc = run_cli("dofnerf.cli.train", "profile=smoke", f"output_root={tmp_path}", cwd=tmp_path)
     assert proc.returncode == 0, proc.stderr
@@ -91,7 +92,7 @@ def run_child(request):
     threads = request["env"].get("OMP_NUM_THREADS", "")
     if threads.isdigit() and int(threads) > 0:
         import torch
-        torch.set_num_threads(int(threads))
+        torch.set_num_threads(min(int(threads), os.cpu_count() or int(threads)))  # as a fresh torch caps it
     sys.argv = [request["module"], *request["args"]]
     sys.modules.pop(request["module"], None)  # run fresh as __main__, as python -m does
     code = 0
