@@ -12,9 +12,9 @@ import sys
 
 import pytest
 
-pytestmark = pytest.mark.slow
-
 from dofnerf.testing.cli import run_cli, start_cli
+
+pytestmark = pytest.mark.slow
 
 SLEEP = ("timeit", "-n", "1", "-r", "1", "import time; time.sleep(60)")
 

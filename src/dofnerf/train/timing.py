@@ -42,10 +42,11 @@ def probe_steps(steps: int, pretrain_steps: int) -> set[int]:
 
 
 def probe_repeats(steps: int, pretrain_steps: int) -> int:
-    """Paired repeats of the scatter cost probe at each probe step: :data:`PROBE_REPEATS`, fewer (at
-    least one) where the probe's 2 x repeats x len(:data:`PROBE_FRACTIONS`) extra forward + backward
-    passes would outnumber the joint phase's own steps, so that measuring never costs more than
-    training (a 70-step joint phase and longer gets all 7; a 6-step smoke run gets 1)."""
+    """Paired repeats of the scatter cost probe at each probe step: :data:`PROBE_REPEATS`, fewer where
+    the probe's 2 x repeats x len(:data:`PROBE_FRACTIONS`) extra forward + backward passes would
+    outnumber the joint phase's own steps, but always at least one (a 70-step joint phase and longer
+    gets all 7; one under 10 steps, such as a 6-step smoke run, still gets 1 pair, and so 10 probe
+    passes for fewer steps)."""
     joint_steps = max(0, int(steps) - int(pretrain_steps))
     return max(1, min(PROBE_REPEATS, joint_steps // (2 * len(PROBE_FRACTIONS))))
 
