@@ -48,6 +48,10 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "radius075": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 0.75},
     "per_image": {"groups": "image"},
     "no_refine": {"refine": False},
+    "field_blur": {"field_blur": "mean"},
+    "no_field_blur": {"field_blur": "none"},
+    "field_blur1": {"field_blur": "mean", "field_blur_passes": 1},
+    "field_blur3": {"field_blur": "mean", "field_blur_passes": 3},
 }
 
 
@@ -127,7 +131,8 @@ def run_variant(cfg, module, scene_data, evidence: dict, variant: dict[str, Any]
                   patch_size=int(next(iter(evidence.values())).sharp.shape[1]),
                   in_focus_max_radius_px=float(lens_cfg["init_in_focus_max_radius_px"]),
                   in_focus_tolerance=float(lens_cfg["init_in_focus_tolerance"]),
-                  refine=bool(lens_cfg["init_refine"]), search=str(lens_cfg["init_search"]))
+                  refine=bool(lens_cfg["init_refine"]), search=str(lens_cfg["init_search"]),
+                  field_blur=str(lens_cfg["init_field_blur"]))
     kwargs.update(options)
     started = time.perf_counter()
     estimates = estimate_lenses(evidence, {i: group_of_image[i] for i in evidence}, **kwargs)

@@ -222,3 +222,45 @@ def test_K_ladder_reaches_a_quarter_patch_over_the_span():
     assert float(ladder[0]) == 0.0 and ladder.shape == (10,)
     assert float(ladder[-1]) * 0.4 == pytest.approx(0.25 * 32)
     torch.testing.assert_close(ladder[2:] / ladder[1:-1], torch.full((8,), 2.0))
+
+
+def test_field_blur_is_the_mean_squared_radius_and_the_residual_adds_to_it():
+    from dofnerf.dof.init import field_blur_of, residual_radius
+
+    disparity = torch.tensor([[[0.1, 0.5]]])  # (M=1, 1, 2): a far and a near pixel
+    # 4 training images: two of this group (focus 0.5 and 0.1), two of another group (K 10, focus 0.3)
+    blur = field_blur_of(disparity, torch.tensor([0.5, 0.1]), torch.tensor([[10.0, 0.3], [10.0, 0.3]]), total_images=4)
+    torch.testing.assert_close(blur.own, torch.tensor([[[0.16 / 4, 0.16 / 4]]]))
+    torch.testing.assert_close(blur.other, torch.tensor([[[2 * 4.0 / 4, 2 * 4.0 / 4]]]))
+    # K = 20, focus 0.5: the capture's radius is 8 px at the far pixel, the field's sqrt(400 * 0.04 + 2) px
+    r = residual_radius(disparity, torch.tensor([20.0]), torch.tensor([0.5]), blur)
+    assert r.shape == (1, 1, 1, 2)
+    assert float(r[0, 0, 0, 0]) == pytest.approx(-(64.0 - 18.0) ** 0.5, rel=1e-5)  # sign of d - d_F kept
+    # the near pixel is in focus in this capture but blurred in the field: nothing to add (the clamp at 0)
+    assert float(r[0, 0, 0, 1]) == 0.0
+    # a sharp field (no blur terms) gives the plain radius
+    zero = field_blur_of(disparity, torch.zeros(0), torch.zeros(0, 2), total_images=1)
+    zero.own.zero_()
+    torch.testing.assert_close(residual_radius(disparity, torch.tensor([20.0]), torch.tensor([0.5]), zero),
+                               (20.0 * (disparity - 0.5))[None])
+
+
+@pytest.mark.slow
+def test_field_blur_mean_corrects_the_low_aperture_of_an_averaged_field():
+    """A field that averages the foreground- and background-focused captures is itself blurred where
+    half of them are, so the plain search explains the photos with too small a K; taking the field's
+    blur (the mean squared radius of the training images) into account recovers it."""
+    g = torch.Generator().manual_seed(3)
+    evidence = {i: _averaged_field_image(g, K=20.0, focus=0.5 if i % 2 == 0 else 0.1,
+                                         near_fraction=0.6 if i % 2 == 0 else 0.3) for i in range(6)}
+    groups = {i: 0 for i in evidence}
+    plain = estimate_lenses(evidence, groups, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0)
+    corrected = estimate_lenses(evidence, groups, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0,
+                                field_blur="mean")
+    assert plain[0].K < 0.75 * 20.0
+    assert corrected[0].K == pytest.approx(20.0, rel=0.15)
+    for i, e in corrected.items():
+        assert e.focus_disparity == pytest.approx(0.5 if i % 2 == 0 else 0.1, abs=0.04)
+    with pytest.raises(ValueError, match="field_blur"):
+        estimate_lenses(evidence, groups, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0, field_blur="max")
+

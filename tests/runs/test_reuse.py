@@ -35,6 +35,19 @@ def test_hash_ignores_sweep_bookkeeping_but_not_training_keys(tmp_path):
     assert config_hash(plain) != config_hash(_cfg(tmp_path, "train.lr=1e-3"))
 
 
+def test_a_key_added_later_leaves_the_hash_at_its_neutral_value_only(tmp_path):
+    from dofnerf.config.identity import HASH_NEUTRAL_DEFAULTS, hashed_config
+
+    plain = _cfg(tmp_path, "method=dof")
+    for dotted, neutral in HASH_NEUTRAL_DEFAULTS.items():
+        assert OmegaConf.select(plain, dotted) == neutral  # the default is the neutral value
+        head, _, leaf = dotted.rpartition(".")
+        assert leaf not in OmegaConf.select(OmegaConf.create(hashed_config(plain)), head)
+    changed = _cfg(tmp_path, "method=dof", "lens.init_field_blur=mean")
+    assert config_hash(changed) != config_hash(plain)
+    assert hashed_config(changed)["lens"]["init_field_blur"] == "mean"
+
+
 @pytest.mark.slow
 def test_reuse_copies_the_twin_instead_of_training(tmp_path):
     root = tmp_path / "runs" / "sweeps"

@@ -2,7 +2,8 @@
 
 Two runs with equal hashes train the same thing; any key that changes training changes the hash. The
 hash is over the resolved config without the keys that do not change training
-(:data:`HASH_EXCLUDED_KEYS`). A run folder's name carries the overrides its readable part does not
+(:data:`HASH_EXCLUDED_KEYS`) and without keys added later while they hold the value that trains as
+before (:data:`HASH_NEUTRAL_DEFAULTS`). A run folder's name carries the overrides its readable part does not
 already say and the first digits of the hash (:func:`run_name_suffix`, the ``dofnerf.run_suffix``
 resolver that ``run_name`` in conf/train.yaml calls).
 """
@@ -26,6 +27,9 @@ from dofnerf.config.compose import plain_config
 HASH_EXCLUDED_KEYS = ("hydra", "output_root", "run_name", "resume", "force", "threads", "report", "reuse_from",
                       "search", "logger")
 HASH_EXCLUDED_NESTED = ("train.stop_at_step", "trainer.enable_progress_bar")
+#: Keys added after runs existed, with the value that trains as those runs did: at that value a key is
+#: left out of the hash, so adding it does not change the identity (and the folder) of any earlier run.
+HASH_NEUTRAL_DEFAULTS: dict[str, Any] = {"lens.init_field_blur": "none"}
 #: Hex digits of the config hash that a run folder's name carries (metrics.json keeps all 16).
 RUN_NAME_HASH_DIGITS = 8
 #: Override keys that the readable part of a run folder's name leaves out: the name already says them
@@ -49,13 +53,14 @@ def hashed_config(cfg: DictConfig) -> dict:
         # the lens settings do not change a run without the DoF plug-in (NeRF baselines of different
         # lens rows or lens learning rates are one run)
         container.pop("lens", None)
-    for dotted in HASH_EXCLUDED_NESTED:
+    for dotted in (*HASH_EXCLUDED_NESTED, *HASH_NEUTRAL_DEFAULTS):
         head, _, leaf = dotted.rpartition(".")
         node = container
         for part in head.split("."):
             node = node.get(part, {}) if isinstance(node, dict) else {}
-        if isinstance(node, dict):
-            node.pop(leaf, None)
+        if isinstance(node, dict) and leaf in node:
+            if dotted not in HASH_NEUTRAL_DEFAULTS or node[leaf] == HASH_NEUTRAL_DEFAULTS[dotted]:
+                node.pop(leaf)
     return container
 
 

@@ -152,6 +152,10 @@ class LensConfig:
     """data init: climb (every image; the K ladder is climbed from 0 and the climb stops two worse rungs
     past the best) | full (every image scores every K rung) | fast (the climb on 6 images per group; the
     others get their focus at the group's K)"""
+    init_field_blur: str = "none"
+    """data init: none (candidates scatter the pretrained field as if sharp) | mean (the field is taken as
+    blurred by the mean squared radius of all training images at each pixel, so a candidate adds only
+    the rest: dof/estimate.py)"""
     init_K_scale: float = 1.0
     """data init: the learned K starts at this multiple of the estimate (a field pretrained on captures of
     different focus averages them, so the estimate is low)"""

@@ -29,7 +29,7 @@ data-driven start.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Mapping, Optional, Sequence
 
 import torch
@@ -37,6 +37,8 @@ from torch import Tensor
 
 from dofnerf.dof.init import (
     MAX_RADIUS_FRACTION_OF_PATCH,
+    FieldBlur,
+    field_blur_of,
     MIN_DISPARITY_RANGE,
     MIN_FOCUS_DISPARITY_CANDIDATE,
     grid_search_lens,
@@ -44,6 +46,10 @@ from dofnerf.dof.init import (
     refined_K_candidates,
 )
 
+#: How the field's own blur enters the search (``lens.init_field_blur``, :func:`estimate_lenses`).
+FIELD_BLUR_MODES = ("none", "mean")
+#: Corrected passes of ``field_blur=mean``.
+FIELD_BLUR_PASSES = 2
 #: How images are put into lens groups (``lens.groups``).
 GROUP_MODES = ("auto", "aperture", "image", "all")
 #: Aperture setting of each capture kind of the triplet layout: f4_obj and f4_bak are taken with the
@@ -102,6 +108,15 @@ class ImageEvidence:
     sharp: Tensor
     disparity: Tensor
     observed: Tensor
+    field_blur: Optional[FieldBlur] = None
+    """the blur the field already has at these pixels (``lens.init_field_blur=mean``); None: sharp"""
+
+
+def _table(e: ImageEvidence, K_candidates: Tensor, focus_candidates: Tensor, *, gamma: float,
+           per_patch: bool = False) -> tuple[float, float, Tensor]:
+    """:func:`~dofnerf.dof.init.grid_search_lens` on one image's evidence (with its field blur)."""
+    return grid_search_lens(e.sharp, e.disparity, e.observed, K_candidates, focus_candidates, gamma=gamma,
+                            per_patch=per_patch, field_blur=e.field_blur)
 
 
 @dataclass
@@ -204,7 +219,7 @@ def _rung_scores(evidence, images, K_rung: Tensor, F_c, reference, gamma: float,
     tables, scores = {}, {}
     for i in images:
         e = evidence[i]
-        _, _, tables[i] = grid_search_lens(e.sharp, e.disparity, e.observed, K_rung, F_c[i], gamma=gamma,
+        _, _, tables[i] = _table(e, K_rung, F_c[i], gamma=gamma,
                                            per_patch=True)
         scores[i] = image_scores(tables[i], reference[i], score)
     return tables, scores
@@ -225,7 +240,7 @@ def _refine(evidence, images, K: float, focus: dict, F_c: dict, reference: dict,
         fine = {}
         for i in images:
             e = evidence[i]
-            _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, F_fine[i], gamma=gamma,
+            _, _, table = _table(e, K_fine, F_fine[i], gamma=gamma,
                                            per_patch=True)
             fine[i] = (table, image_scores(table, reference[i], score))
         row = int(torch.argmin(torch.stack([fine[i][1].min(dim=1).values for i in images]).sum(dim=0)))
@@ -235,14 +250,14 @@ def _refine(evidence, images, K: float, focus: dict, F_c: dict, reference: dict,
     by_K = []
     for i in images:
         e = evidence[i]
-        _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_fine, torch.tensor([focus[i]]),
+        _, _, table = _table(e, K_fine, torch.tensor([focus[i]]),
                                        gamma=gamma, per_patch=True)
         by_K.append(image_scores(table, reference[i], score)[:, 0])
     K = float(K_fine[int(torch.argmin(torch.stack(by_K).sum(dim=0)))])
     new_focus, new_mse = {}, {}
     for i in images:
         e = evidence[i]
-        _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, torch.tensor([K]), F_fine[i],
+        _, _, table = _table(e, torch.tensor([K]), F_fine[i],
                                        gamma=gamma, per_patch=True)
         column = int(torch.argmin(image_scores(table, reference[i], score)[0]))
         new_focus[i], new_mse[i] = float(F_fine[i][column]), float(table[0, column].mean())
@@ -262,11 +277,13 @@ def estimate_lenses(
     search: str = "climb",
     refine_grid: bool = False,
     refine_count: int = 9,
+    field_blur: str = "none",
+    field_blur_passes: int = FIELD_BLUR_PASSES,
 ) -> dict[int, LensEstimate]:
     """K per lens group and focus per image (see the module docstring).
 
     Args:
-        evidence: image index -> its patches.
+        evidence: image index -> its patches (every training image: the field blur is a mean over them).
         groups: image index -> lens group index (images of a group share K).
         gamma: the scatter's gamma.
         patch_size: probed patch side (sets the K ladder's top).
@@ -285,9 +302,63 @@ def estimate_lenses(
         refine_grid: the second pass scores every pair of the finer ladders instead of one axis at a
             time (:func:`_refine`).
         refine_count: the length of each finer ladder of the second pass (9).
+        field_blur: ``none``: the candidates scatter the field as if it were sharp. ``mean``: the field,
+            fitted to all training images, is taken as blurred by their mean squared radius at every
+            pixel (:class:`~dofnerf.dof.init.FieldBlur`), so a candidate scatters it by the radius
+            left to add (:func:`~dofnerf.dof.init.residual_radius`); the in-focus decisions are those of
+            a first, uncorrected pass, and ``field_blur_passes`` corrected passes follow, each with the
+            field blur of the previous pass's lenses.
+        field_blur_passes: corrected passes with ``field_blur=mean``.
     Returns:
         image index -> :class:`LensEstimate`.
     """
+    if field_blur not in FIELD_BLUR_MODES:
+        raise ValueError(f"field_blur must be one of {', '.join(FIELD_BLUR_MODES)}, got {field_blur!r}")
+    options = dict(gamma=gamma, patch_size=patch_size, refine=refine, score=score, search=search,
+                   refine_grid=refine_grid, refine_count=refine_count)
+    out = _estimate_pass(evidence, groups, in_focus_max_radius_px=in_focus_max_radius_px,
+                         in_focus_tolerance=in_focus_tolerance, **options)
+    if field_blur == "none":
+        return out
+    for _ in range(int(field_blur_passes)):
+        blurred = {i: out[i] for i in out if not out[i].in_focus}
+        if not blurred:
+            break
+        corrected = {i: replace(evidence[i], field_blur=_field_blur_of_image(evidence, groups, out, i)) for i in blurred}
+        # the in-focus decision is the uncorrected pass's: the corrected passes only place the lenses
+        out = {**out, **_estimate_pass(corrected, {i: groups[i] for i in corrected}, in_focus_max_radius_px=0.0,
+                                       in_focus_tolerance=0.0, **options)}
+    return out
+
+
+def _field_blur_of_image(evidence: Mapping[int, ImageEvidence], groups: Mapping[int, int],
+                         lenses: Mapping[int, LensEstimate], index: int) -> FieldBlur:
+    """The field blur at image ``index``'s patches under the current ``lenses`` of every training image."""
+    own = [i for i in lenses if groups[i] == groups[index]]
+    other = [i for i in lenses if groups[i] != groups[index]]
+    return field_blur_of(
+        evidence[index].disparity,
+        torch.tensor([lenses[i].focus_disparity for i in own]),
+        torch.tensor([[lenses[i].K, lenses[i].focus_disparity] for i in other]).reshape(-1, 2),
+        total_images=len(lenses),
+    )
+
+
+def _estimate_pass(
+    evidence: Mapping[int, ImageEvidence],
+    groups: Mapping[int, int],
+    *,
+    gamma: float,
+    patch_size: int,
+    in_focus_max_radius_px: float,
+    in_focus_tolerance: float = 0.0,
+    refine: bool = True,
+    score: str = "patch_log",
+    search: str = "climb",
+    refine_grid: bool = False,
+    refine_count: int = 9,
+) -> dict[int, LensEstimate]:
+    """One search over every group of ``evidence`` (the arguments of :func:`estimate_lenses`)."""
     if search not in SEARCHES:
         raise ValueError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
     fast = search == "fast"
@@ -304,7 +375,7 @@ def estimate_lenses(
         reference = {}
         for i in searched:  # K = 0 (rung 0): the unblurred field, the same for every focus
             e = evidence[i]
-            _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, K_c[:1], F_c[i][:1], gamma=gamma,
+            _, _, table = _table(e, K_c[:1], F_c[i][:1], gamma=gamma,
                                            per_patch=True)
             reference[i] = table[0, 0]
         # rung 0's table is the reference for every focus candidate: not scored a second time
@@ -336,7 +407,7 @@ def estimate_lenses(
                 continue
             # not in the K search: the focus at the group's K (coarse candidates, then a finer ladder)
             e = evidence[i]
-            _, _, sharp_table = grid_search_lens(e.sharp, e.disparity, e.observed, K_c[:1], F_c[i][:1], gamma=gamma,
+            _, _, sharp_table = _table(e, K_c[:1], F_c[i][:1], gamma=gamma,
                                                  per_patch=True)
             mse_sharp[i] = float(sharp_table[0, 0].mean())
             if K == 0.0:
@@ -344,7 +415,7 @@ def estimate_lenses(
                 continue
             ladder = F_c[i]
             for _ in range(2 if refine else 1):
-                _, _, table = grid_search_lens(e.sharp, e.disparity, e.observed, torch.tensor([K]), ladder, gamma=gamma)
+                _, _, table = _table(e, torch.tensor([K]), ladder, gamma=gamma)
                 column = int(torch.argmin(table[0]))
                 focus[i], mse[i] = float(ladder[column]), float(table[0, column])
                 ladder = refined_focus_candidates(focus[i], F_c[i])

@@ -9,6 +9,9 @@ pair whose scatter of patches rendered by the pretrained field best explains the
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import Optional
+
 import torch
 from torch import Tensor
 
@@ -104,6 +107,65 @@ def pair_max_radius(disparity: Tensor, pairs: Tensor) -> Tensor:
     return K.abs() * torch.maximum((d_max - focus).abs(), (focus - d_min).abs())
 
 
+@dataclass
+class FieldBlur:
+    """The blur a field pretrained on every training image has at each pixel of one image's patches, as
+    a squared CoC radius that depends on the candidate K of the image's own lens group:
+
+        field_radius_sq(K) = K^2 own + other      (pixels^2, per pixel)
+
+    A field fitted (least squares) to views of a point that see it with radii r_i is about the mean of
+    those views, i.e. blurred by a kernel whose second moment is the mean of theirs; a disc's second
+    moment grows as r^2, so the field's radius is about sqrt(mean_i r_i^2) (:func:`field_blur_of`).
+
+    Attributes:
+        own: (M, P, P) mean over all training images of (d - d_F,i)^2 for the images of this group, 0 for
+            the others (disparity^2; multiplied by the group's K^2).
+        other: (M, P, P) mean over all training images of K_i^2 (d - d_F,i)^2 for the other groups' images,
+            0 for this group's (pixels^2).
+    """
+
+    own: Tensor
+    other: Tensor
+
+
+def field_blur_of(disparity: Tensor, focus_own: Tensor, lenses_other: Tensor, total_images: int) -> FieldBlur:
+    """The :class:`FieldBlur` of one image's patches.
+
+    Args:
+        disparity: (M, P, P) the image's rendered disparity.
+        focus_own: (n,) focus disparities of the images of the image's own group (itself included).
+        lenses_other: (m, 2) (K, focus disparity) of the training images of the other groups.
+        total_images: n + m, the training images the field was fitted to.
+    Returns:
+        :class:`FieldBlur` with (M, P, P) terms.
+    """
+    d = disparity.float()[None]
+    own = ((d - focus_own.float().reshape(-1, 1, 1, 1)) ** 2).sum(dim=0) / total_images
+    if lenses_other.numel():
+        K, F = lenses_other[:, 0].float().reshape(-1, 1, 1, 1), lenses_other[:, 1].float().reshape(-1, 1, 1, 1)
+        other = (K**2 * (d - F) ** 2).sum(dim=0) / total_images
+    else:
+        other = torch.zeros_like(own)
+    return FieldBlur(own=own, other=other)
+
+
+def residual_radius(disparity: Tensor, K: Tensor, focus: Tensor, field_blur: FieldBlur) -> Tensor:
+    """The signed radius a scatter of the (already blurred) field needs to give a capture of radius
+    K (d - d_F): sign(d - d_F) sqrt(max(K^2 (d - d_F)^2 - field_radius_sq(K), 0)) (squared radii of
+    successive blurs add, to second order); 0 where the field is blurrier than the capture.
+
+    Args:
+        disparity: (M, P, P); K, focus: (c,) candidate pairs; field_blur: terms of shape (M, P, P).
+    Returns:
+        (c, M, P, P) signed radii in pixels.
+    """
+    K = K.float().reshape(-1, 1, 1, 1)
+    offset = disparity.float()[None] - focus.float().reshape(-1, 1, 1, 1)
+    squared = K**2 * (offset**2 - field_blur.own[None]) - field_blur.other[None]
+    return torch.sign(offset) * torch.sqrt(squared.clamp_min(0.0))
+
+
 def grid_search_lens(
     sharp: Tensor,
     disparity: Tensor,
@@ -114,6 +176,7 @@ def grid_search_lens(
     gamma: float,
     chunk: int = 8,
     per_patch: bool = False,
+    field_blur: Optional[FieldBlur] = None,
 ) -> tuple[float, float, Tensor]:
     """Best (K, focus disparity) for one image.
 
@@ -130,6 +193,8 @@ def grid_search_lens(
         gamma: scatter gamma.
         chunk: candidate pairs per scatter call.
         per_patch: return the table per patch, (A, B, M), instead of the mean over the patches.
+        field_blur: the blur the field already has at every pixel (:class:`FieldBlur`): each candidate's
+            radius becomes the one left to add (:func:`residual_radius`); None: the field is sharp.
     Returns:
         (best K, best focus disparity (of the mean over patches), (A, B) table of mean squared errors,
         or (A, B, M) with ``per_patch``).
@@ -145,7 +210,10 @@ def grid_search_lens(
             rows = order[start : start + chunk]
             part = pairs[rows]  # (c, 2)
             c = part.shape[0]
-            radius = part[:, 0, None, None, None] * (disparity[None] - part[:, 1, None, None, None])  # (c, M, P, P)
+            if field_blur is None:
+                radius = part[:, 0, None, None, None] * (disparity[None] - part[:, 1, None, None, None])  # (c, M, P, P)
+            else:
+                radius = residual_radius(disparity, part[:, 0], part[:, 1], field_blur)
             blurred = scatter_defocus(
                 sharp[None].expand(c, *sharp.shape).reshape(c * M, *sharp.shape[1:]),
                 radius.reshape(c * M, *radius.shape[2:]),

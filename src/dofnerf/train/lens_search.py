@@ -105,6 +105,7 @@ def search_lens(module) -> Optional[dict]:
         in_focus_tolerance=float(lens_cfg.init_in_focus_tolerance),
         refine=bool(lens_cfg.init_refine),
         search=str(lens_cfg.init_search),
+        field_blur=str(lens_cfg.init_field_blur),
     )
     ids = sorted(estimates)
     index_t = torch.tensor(ids, device=module.lens.raw_K.device)
