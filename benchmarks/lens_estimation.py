@@ -52,6 +52,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "no_field_blur": {"field_blur": "none"},
     "field_blur1": {"field_blur": "mean", "field_blur_passes": 1},
     "field_blur3": {"field_blur": "mean", "field_blur_passes": 3},
+    "no_rule": {"in_focus_max_radius_px": 0.0},
+    "field_blur_no_rule": {"field_blur": "mean", "in_focus_max_radius_px": 0.0},
 }
 
 

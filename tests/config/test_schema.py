@@ -36,14 +36,14 @@ BIN = Path(sys.executable).parent
 #: Config hashes of compositions that cover every group, first computed on the tree before the schemas
 #: existed (untyped YAML, commit de2bf57): the schemas must not change what a run's identity is. A
 #: deliberate change of a key or a default changes them: recompute them then (last: the
-#: train.joint_warmup_steps key and the joint-phase rates of profile cpu / bench).
+#: train.joint_warmup_steps key and the joint-phase rates of profile cpu / bench; the grid's joint rate at profile cpu).
 PINNED_HASHES = [
     (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "36f857b469dec4eb"),
     (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "d1bb668e2cf14b20"),
     (["backbone=dsnerf", "method=nerf", "lens=focus_only", "profile=smoke"], "5efe02197935f529"),
     (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "3c5d40dc75665ef9"),
     (["data=triplet", "data.root=/x", "data.scene=y"], "bc581ce567e31ba3"),
-    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "3a84073eef30f0f3"),
+    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "b862ccb61ebaed85"),
     (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "0f0b2e8103af469e"),
     (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "e1db5ecdbc219222"),
     (["search.scenes=[proc-0,proc-2]"], "36f857b469dec4eb"),  # search does not change a run

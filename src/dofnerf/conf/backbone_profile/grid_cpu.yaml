@@ -8,9 +8,13 @@ train:
   pretrain_steps: 600
   batch_rays: 512
   lr_decay_steps: 1200
-  # the joint phase keeps the pretraining rate (profile cpu lowers it for MLP fields): a grid does not
-  # lose quality at the switch, and the lower rate cost 1.2 dB on cards (docs/benchmarks.md)
-  joint_lr: null
+  # a joint patch step trains the field at 3x the pretraining rate (profile cpu lowers it for MLP fields):
+  # the decay has brought the pretraining rate to a third of lr by the switch, and this starts the joint
+  # phase at about lr again. Chosen on the tuning seeds (docs/benchmarks.md, "The grid's joint-phase
+  # rate"): mean gain over NeRF of the shallow scenes +0.65 dB at null (keep lr), +0.82 at 1.5e-2, and
+  # 3e-2 was lower on the three scenes run; a lower rate than lr cost 1.2 dB on cards. Steps on random
+  # rays of in-focus images keep lr.
+  joint_lr: 1.5e-2
   joint_warmup_steps: 0
   # evaluate the average of the last ~50 steps' parameters (dofnerf.train.ema): about +0.1 dB from step 500 on
   ema_decay: 0.98
