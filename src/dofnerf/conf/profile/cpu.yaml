@@ -10,8 +10,8 @@ train:
   # the joint phase trains on one patch of one image per step: an MLP field (NeRF, DS-NeRF) at the
   # pretraining rate loses up to 5 dB within 50 steps of the switch and spends the phase regaining it.
   # From the switch the rate is a tenth of lr and ramps up over 200 steps (docs/method.md, "The joint
-  # phase's field rate"; chosen on the tuning seeds proc-0 and proc-2). The grid backbone keeps lr
-  # (backbone_profile/grid_cpu.yaml, grid_bench.yaml): a patch moves only the cells it sees.
+  # phase's field rate"; chosen on the tuning seeds proc-0 and proc-2). The grid backbone has its
+  # own (backbone_profile/grid_cpu.yaml, grid_bench.yaml): a patch moves only the cells it sees.
   joint_lr: 5.0e-4
   joint_warmup_steps: 200
   lr_decay_steps: 3000
