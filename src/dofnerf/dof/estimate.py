@@ -37,10 +37,10 @@ from torch import Tensor
 
 from dofnerf.dof.init import (
     MAX_RADIUS_FRACTION_OF_PATCH,
-    FieldBlur,
-    field_blur_of,
     MIN_DISPARITY_RANGE,
     MIN_FOCUS_DISPARITY_CANDIDATE,
+    FieldBlur,
+    field_blur_of,
     grid_search_lens,
     refined_focus_candidates,
     refined_K_candidates,
@@ -219,8 +219,7 @@ def _rung_scores(evidence, images, K_rung: Tensor, F_c, reference, gamma: float,
     tables, scores = {}, {}
     for i in images:
         e = evidence[i]
-        _, _, tables[i] = _table(e, K_rung, F_c[i], gamma=gamma,
-                                           per_patch=True)
+        _, _, tables[i] = _table(e, K_rung, F_c[i], gamma=gamma, per_patch=True)
         scores[i] = image_scores(tables[i], reference[i], score)
     return tables, scores
 
@@ -240,8 +239,7 @@ def _refine(evidence, images, K: float, focus: dict, F_c: dict, reference: dict,
         fine = {}
         for i in images:
             e = evidence[i]
-            _, _, table = _table(e, K_fine, F_fine[i], gamma=gamma,
-                                           per_patch=True)
+            _, _, table = _table(e, K_fine, F_fine[i], gamma=gamma, per_patch=True)
             fine[i] = (table, image_scores(table, reference[i], score))
         row = int(torch.argmin(torch.stack([fine[i][1].min(dim=1).values for i in images]).sum(dim=0)))
         columns = {i: int(torch.argmin(fine[i][1][row])) for i in images}
@@ -250,15 +248,13 @@ def _refine(evidence, images, K: float, focus: dict, F_c: dict, reference: dict,
     by_K = []
     for i in images:
         e = evidence[i]
-        _, _, table = _table(e, K_fine, torch.tensor([focus[i]]),
-                                       gamma=gamma, per_patch=True)
+        _, _, table = _table(e, K_fine, torch.tensor([focus[i]]), gamma=gamma, per_patch=True)
         by_K.append(image_scores(table, reference[i], score)[:, 0])
     K = float(K_fine[int(torch.argmin(torch.stack(by_K).sum(dim=0)))])
     new_focus, new_mse = {}, {}
     for i in images:
         e = evidence[i]
-        _, _, table = _table(e, torch.tensor([K]), F_fine[i],
-                                       gamma=gamma, per_patch=True)
+        _, _, table = _table(e, torch.tensor([K]), F_fine[i], gamma=gamma, per_patch=True)
         column = int(torch.argmin(image_scores(table, reference[i], score)[0]))
         new_focus[i], new_mse[i] = float(F_fine[i][column]), float(table[0, column].mean())
     return K, new_focus, new_mse
@@ -324,7 +320,8 @@ def estimate_lenses(
         blurred = {i: out[i] for i in out if not out[i].in_focus}
         if not blurred:
             break
-        corrected = {i: replace(evidence[i], field_blur=_field_blur_of_image(evidence, groups, out, i)) for i in blurred}
+        corrected = {i: replace(evidence[i], field_blur=_field_blur_of_image(evidence, groups, out, i))
+                     for i in blurred}
         # the in-focus decision is the uncorrected pass's: the corrected passes only place the lenses
         out = {**out, **_estimate_pass(corrected, {i: groups[i] for i in corrected}, in_focus_max_radius_px=0.0,
                                        in_focus_tolerance=0.0, **options)}
@@ -375,8 +372,7 @@ def _estimate_pass(
         reference = {}
         for i in searched:  # K = 0 (rung 0): the unblurred field, the same for every focus
             e = evidence[i]
-            _, _, table = _table(e, K_c[:1], F_c[i][:1], gamma=gamma,
-                                           per_patch=True)
+            _, _, table = _table(e, K_c[:1], F_c[i][:1], gamma=gamma, per_patch=True)
             reference[i] = table[0, 0]
         # rung 0's table is the reference for every focus candidate: not scored a second time
         per_patch = {i: [reference[i].expand(F_c[i].numel(), -1)] for i in searched}
@@ -407,8 +403,7 @@ def _estimate_pass(
                 continue
             # not in the K search: the focus at the group's K (coarse candidates, then a finer ladder)
             e = evidence[i]
-            _, _, sharp_table = _table(e, K_c[:1], F_c[i][:1], gamma=gamma,
-                                                 per_patch=True)
+            _, _, sharp_table = _table(e, K_c[:1], F_c[i][:1], gamma=gamma, per_patch=True)
             mse_sharp[i] = float(sharp_table[0, 0].mean())
             if K == 0.0:
                 focus[i], mse[i] = float(F_c[i][0]), mse_sharp[i]
