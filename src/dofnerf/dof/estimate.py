@@ -317,10 +317,12 @@ def estimate_lenses(
     if field_blur == "none":
         return out
     for _ in range(int(field_blur_passes)):
-        blurred = {i: out[i] for i in out if not out[i].in_focus}
+        blurred = [i for i in out if not out[i].in_focus]
         if not blurred:
             break
-        corrected = {i: replace(evidence[i], field_blur=_field_blur_of_image(evidence, groups, out, i))
+        lenses_of = _group_lenses(groups, out)
+        corrected = {i: replace(evidence[i], field_blur=field_blur_of(evidence[i].disparity, *lenses_of[groups[i]],
+                                                                      total_images=len(out)))
                      for i in blurred}
         # the in-focus decision is the uncorrected pass's: the corrected passes only place the lenses
         out = {**out, **_estimate_pass(corrected, {i: groups[i] for i in corrected}, in_focus_max_radius_px=0.0,
@@ -328,34 +330,23 @@ def estimate_lenses(
     return out
 
 
-def _field_blur_of_image(evidence: Mapping[int, ImageEvidence], groups: Mapping[int, int],
-                         lenses: Mapping[int, LensEstimate], index: int) -> FieldBlur:
-    """The field blur at image ``index``'s patches under the current ``lenses`` of every training image."""
-    own = [i for i in lenses if groups[i] == groups[index]]
-    other = [i for i in lenses if groups[i] != groups[index]]
-    return field_blur_of(
-        evidence[index].disparity,
-        torch.tensor([lenses[i].focus_disparity for i in own]),
-        torch.tensor([[lenses[i].K, lenses[i].focus_disparity] for i in other]).reshape(-1, 2),
-        total_images=len(lenses),
-    )
+def _group_lenses(groups: Mapping[int, int], lenses: Mapping[int, LensEstimate]) -> dict[int, tuple[Tensor, Tensor]]:
+    """Per lens group, the arguments of :func:`~dofnerf.dof.init.field_blur_of` under the current
+    ``lenses`` of every training image: (focus disparities of the group's images (n,), (K, focus
+    disparity) of the other groups' images (m, 2))."""
+    out = {}
+    for group in set(groups[i] for i in lenses):
+        own = [i for i in lenses if groups[i] == group]
+        other = [i for i in lenses if groups[i] != group]
+        out[group] = (torch.tensor([lenses[i].focus_disparity for i in own]),
+                      torch.tensor([[lenses[i].K, lenses[i].focus_disparity] for i in other]).reshape(-1, 2))
+    return out
 
 
-def _estimate_pass(
-    evidence: Mapping[int, ImageEvidence],
-    groups: Mapping[int, int],
-    *,
-    gamma: float,
-    patch_size: int,
-    in_focus_max_radius_px: float,
-    in_focus_tolerance: float = 0.0,
-    refine: bool = True,
-    score: str = "patch_log",
-    search: str = "climb",
-    refine_grid: bool = False,
-    refine_count: int = 9,
-) -> dict[int, LensEstimate]:
-    """One search over every group of ``evidence`` (the arguments of :func:`estimate_lenses`)."""
+def _estimate_pass(evidence: Mapping[int, ImageEvidence], groups: Mapping[int, int], *, gamma: float,
+                   patch_size: int, in_focus_max_radius_px: float, in_focus_tolerance: float, refine: bool,
+                   score: str, search: str, refine_grid: bool, refine_count: int) -> dict[int, LensEstimate]:
+    """One search over every group of ``evidence`` (the arguments and defaults of :func:`estimate_lenses`)."""
     if search not in SEARCHES:
         raise ValueError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
     fast = search == "fast"
