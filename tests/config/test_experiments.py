@@ -66,10 +66,14 @@ def test_experiment_composes(name):
         assert cfg.data.root == "???"  # no env var set: the loader's "data.root is not set" error applies
     else:
         assert cfg.hydra.runtime.choices.profile == "bench" and cfg.data.kind == "builtin"
-        # the bench profile is cpu at half length, with the cpu backbone sizes
-        cpu = compose([f"experiment={name}", "profile=cpu"])
-        assert cfg.train.steps * 2 == cpu.train.steps and cfg.train.lr == cpu.train.lr
-        assert cfg.backbone.width == cpu.backbone.width and cfg.backbone.n_coarse == cpu.backbone.n_coarse
+        # the built-in tables run the grid backbone (the depth loss on the grid for Table 4)
+        assert cfg.hydra.runtime.choices.backbone == ("dsgrid" if "dsnerf" in name else "grid")
+        # with the MLP backbones, the bench profile is cpu at half length, with the cpu backbone sizes
+        mlp = "dsnerf" if "dsnerf" in name else "nerf"
+        bench = compose([f"experiment={name}", f"backbone={mlp}"])
+        cpu = compose([f"experiment={name}", f"backbone={mlp}", "profile=cpu"])
+        assert bench.train.steps * 2 == cpu.train.steps and bench.train.lr == cpu.train.lr
+        assert bench.backbone.width == cpu.backbone.width and bench.backbone.n_coarse == cpu.backbone.n_coarse
 
 
 def test_paper_protocol_details(monkeypatch):

@@ -36,18 +36,18 @@ BIN = Path(sys.executable).parent
 #: Config hashes of compositions that cover every group, first computed on the tree before the schemas
 #: existed (untyped YAML, commit de2bf57): the schemas must not change what a run's identity is. A
 #: deliberate change of a key or a default changes them: recompute them then (last: the
-#: train.joint_warmup_steps key and the joint-phase rates of profile cpu / bench; the grid's joint rate at profile cpu).
+#: built-in tables' experiments on the grid backbone; lens.init_known_sharp).
 PINNED_HASHES = [
-    (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "36f857b469dec4eb"),
-    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "d1bb668e2cf14b20"),
+    (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "c4c97aa20fc81934"),
+    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "3e6e639e45083f38"),
     (["backbone=dsnerf", "method=nerf", "lens=focus_only", "profile=smoke"], "5efe02197935f529"),
-    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "3c5d40dc75665ef9"),
-    (["data=triplet", "data.root=/x", "data.scene=y"], "bc581ce567e31ba3"),
-    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "b862ccb61ebaed85"),
-    (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "0f0b2e8103af469e"),
-    (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "e1db5ecdbc219222"),
-    (["search.scenes=[proc-0,proc-2]"], "36f857b469dec4eb"),  # search does not change a run
-    (["train.adam_betas=[0.9,0.99]"], "04da4402122050b9"),
+    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "0ea41bc016efed8b"),
+    (["data=triplet", "data.root=/x", "data.scene=y"], "55731f29f7b725ff"),
+    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "21603597330e942c"),
+    (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "185b0c76d69bb1dc"),
+    (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "2ec4ad8a1b5481c3"),
+    (["search.scenes=[proc-0,proc-2]"], "c4c97aa20fc81934"),  # search does not change a run
+    (["train.adam_betas=[0.9,0.99]"], "b1d3f8af9d81a635"),
 ]
 
 

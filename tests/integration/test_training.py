@@ -161,6 +161,25 @@ def test_in_focus_images_train_on_rays_in_the_joint_phase(tmp_path):
 
 
 @pytest.mark.slow
+def test_images_the_data_declares_sharp_start_in_focus_without_a_search(tmp_path, capsys):
+    """lens.init_known_sharp: f11 training images of a triplet / built-in scene start at K = 0 without
+    the search (none of them is rendered for it); off, the search decides for them (here: the in-focus
+    rules off, so it gives a blur)."""
+    metrics, _ = _train(tmp_path / "on", "data.train_mix=f11")
+    init = metrics["lens"]["init"]
+    assert init and all(row["K"] == 0.0 and row["in_focus"] and row["mse"] is None for row in init.values())
+    assert "declared all-in-focus by the data" in capsys.readouterr().out
+    assert metrics["lens"]["summary"]["in_focus_ray_steps"] == 12 - 6
+    off, _ = _train(tmp_path / "off", "data.train_mix=f11", "lens.init_known_sharp=false",
+                    "lens.init_in_focus_max_radius_px=0")
+    assert all(row["mse"] is not None for row in off["lens"]["init"].values())
+    assert "declared all-in-focus" not in capsys.readouterr().out
+    # shallow-DoF inputs: nothing is declared sharp, every image is searched
+    shallow, _ = _train(tmp_path / "shallow")
+    assert all(row["mse"] is not None for row in shallow["lens"]["init"].values())
+
+
+@pytest.mark.slow
 def test_lens_init_sub_pixel_blur_counts_as_in_focus(tmp_path):
     """lens.init_in_focus_max_radius_px: a best blur whose largest radius is under the threshold is
     noise smoothing, K = 0 (here a threshold no blur reaches: every image in focus; 0: rule off)."""

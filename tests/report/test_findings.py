@@ -54,3 +54,21 @@ def test_table5_bound_and_table6_order():
     rows[2] = _row("a", "focus_only", 19.9)  # a single row below NeRF
     t6 = _table(6, rows)
     assert table_findings(t6, [t6])[0].holds is False
+
+
+def test_each_table_is_checked_on_its_own_backbone():
+    # the built-in tables: grid cells in Tables 3 and 6, the depth loss on the grid in Table 4
+    t3 = _table(3, [_row("a", "baseline", 20.0, "grid"), _row("a", "both", 21.5, "grid")])
+    (f,) = table_findings(t3, [t3])
+    assert f.holds is True and "+1.50 dB" in f.detail
+    t4 = _table(4, [_row("a", "baseline", 20.1, "dsgrid"), _row("a", "both", 21.2, "dsgrid")])
+    deficit, gain = table_findings(t4, [t3, t4])
+    assert deficit.holds is True and "+0.10 dB" in deficit.detail and gain.holds is True
+    # NeRF cells of two backbones for the scene: which one DS-NeRF is compared with is ambiguous
+    t2 = _table(2, [_row("a", "baseline", 25.0, "nerf")])
+    assert table_findings(t4, [t2, t3, t4])[0].holds is None
+    rows = [_row("a", "baseline", 20.0, "grid"), _row("a", "aperture_only", 20.5, "grid"),
+            _row("a", "focus_only", 19.5, "grid"), _row("a", "both", 21.0, "grid")]
+    t6 = _table(6, rows)
+    (f6,) = table_findings(t6, [t6])
+    assert f6.holds is False and "focus 19.50" in f6.detail

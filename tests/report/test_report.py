@@ -95,7 +95,7 @@ def test_report_tables(tab6):
     assert "LPIPS n/a: AlexNet weights not cached" in md
     # 3 problems: highlights / aperture_only, focus_only not run; highlights / both started but failed
     assert "Missing or failed cells (3)" in md
-    assert "highlights / ours: failed or interrupted" in md
+    assert "highlights / ours, grid backbone: failed or interrupted" in md  # the built-in tables run the grid
     for row in ("aperture_only", "focus_only", "both"):
         command = cells[by["highlights", row]].command
         assert f"+cell={row}" in command and "data.scene=highlights" in command and "profile=smoke" in command
@@ -115,18 +115,18 @@ def test_report_plots_cost_and_lens(tab6):
     tmp_path, table_dir, _cells, _by = tab6
     build_report(table_dir, tmp_path / "report")
     out = tmp_path / "report"
-    for name in ("plots/tab6_psnr_vs_time.png", "plots/backbone_nerf_psnr_vs_time.png"):
+    for name in ("plots/tab6_psnr_vs_time.png", "plots/backbone_grid_psnr_vs_time.png"):
         assert (out / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     cost = (out / "cost.md").read_text()
     # deep: NeRF 10 s / 100 steps = 100 ms, DoF 125 ms: +25.0%; render 0.5 vs 0.55 s: +10.0%
-    assert "| 6 | deep | nerf | 100.00 | 125.00 | +25.0 |" in cost and "+10.0" in cost
+    assert "| 6 | deep | grid | 100.00 | 125.00 | +25.0 |" in cost and "+10.0" in cost
     # the lens search alone (1.5 s = 15 ms of each of the 100 steps) and the overhead without it; rays per
     # step of NeRF (train.batch_rays) against DoF-NeRF's joint step (patch_size ** 2)
     assert "| +25.0 | 1.50 | +10.0 | 512 | 576 | no |" in cost  # so the overhead is not like with like
     assert '"equal rays/step"' in cost
     assert "57.9 ms/step" in cost  # the paper's 6h26min / 400k
     lens = (out / "lens.md").read_text()
-    assert "| 6 | deep | both | nerf | 1 | 0.125 | 0.0200 | yes |" in lens
+    assert "| 6 | deep | both | grid | 1 | 0.125 | 0.0200 | yes |" in lens
     assert "tab6.md" in (out / "index.md").read_text()
 
 
@@ -238,7 +238,7 @@ def test_cells_that_differ_only_in_a_plain_key_are_separate_rows(tmp_path):
     md = (build_report(table_dir, tmp_path / "report").out_dir / "tab3.md").read_text()
     assert "All cells finished." in md and "two finished runs" not in md
     for value in ("0.001", "0.005"):
-        assert f"| ours [train.lr={value}] |" in md and f"NeRF [train.lr={value}]" in md
+        assert f"| ours [train.lr={value}] |" in md and f"Grid [train.lr={value}]" in md
     assert "Keys that vary between cells:" in md and "train.lr" in md
     assert md.count("Mean gain of both") == 1 and "2 scene(s)" in md  # one gain per configuration
 

@@ -190,3 +190,85 @@ def test_renders_like_nerf_at_the_same_seed():
     nerf = NeRFBackbone(scene_info=DEFAULT_SCENE, **TINY).eval()
     rays = make_random_rays(DEFAULT_SCENE, 16)
     assert torch.equal(tiny().eval()(rays).rgb, nerf(rays).rgb)
+
+
+# --- the depth loss on the grid backbone (backbone=dsgrid) ------------------------------------------
+
+GRID_TINY = dict(resolutions=[9, 17], base_resolution=5, upsample_steps=[], density_features=4, appearance_features=4,
+                 density_hidden=8, hidden=16, dir_freqs=1, num_coarse_samples=16, num_samples=8,
+                 level_sample_fractions=[], occupancy=False, tv_weight=1e-3)
+
+
+def tiny_grid(**kw):
+    from dofnerf_dsnerf.model import DSGridBackbone
+
+    torch.manual_seed(0)
+    return DSGridBackbone(scene_info=DEFAULT_SCENE, **{**GRID_TINY, **kw})
+
+
+class TestDSGridContract(BackboneContract):
+    @staticmethod
+    def make_backbone(scene_info):
+        from dofnerf_dsnerf.model import DSGridBackbone
+
+        return DSGridBackbone(scene_info=scene_info, **GRID_TINY)
+
+
+def test_grid_extra_losses_keep_the_grid_terms_and_add_the_depth_loss():
+    from dofnerf.backbones.grid.model import GridBackbone
+
+    model = tiny_grid().train()
+    batch = {"sparse_depth": synthetic_batch_entry("sparse_depth", DEFAULT_SCENE, n=16)}
+    rays = make_random_rays(DEFAULT_SCENE, 8)
+    out = model(rays, training=True)
+    own = GridBackbone.extra_losses(model, out, batch, step=0)
+    losses = model.extra_losses(out, batch, step=0)
+    assert {"tv", "distortion"} <= set(own) and set(losses) == set(own) | {"depth"}  # no depth_coarse: no coarse net
+    assert all(torch.equal(losses[k], own[k]) for k in own) and torch.isfinite(losses["depth"]) and losses["depth"] > 0
+    losses["depth"].backward()
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in model.parameters())
+    with pytest.raises(ConfigError, match="sparse_depth"):
+        model.extra_losses(out, {}, step=0)
+
+
+@pytest.mark.parametrize("depth_loss", ["mse", "kl"])
+def test_grid_depth_loss_alone_pulls_the_rendered_depth_to_the_target(depth_loss):
+    model = tiny_grid(perturb=False, depth_loss=depth_loss, tv_weight=0.0).train()
+    entry = synthetic_batch_entry("sparse_depth", DEFAULT_SCENE, n=32)
+    entry["t"] = torch.full((32,), 0.25)
+    batch = {"sparse_depth": entry}
+
+    def gap():
+        with torch.no_grad():
+            out = model(entry["rays"], training=False)
+            t_hit = 1.0 - out.disparity * DEFAULT_SCENE.ndc_near  # NDC: disparity = (1 - t) / n
+            return float((t_hit - 0.25).abs().mean())
+
+    before = gap()
+    opt = torch.optim.Adam(model.parameters(), lr=2e-2)
+    for step in range(60):
+        loss = model.depth_losses(batch)["depth"]
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    assert gap() < 0.5 * before, (before, gap())
+
+
+def test_grid_config_composes_and_renders_like_the_grid():
+    from dofnerf.backbones.grid.model import GridBackbone
+    from dofnerf.config import compose, instantiate
+    from dofnerf_dsnerf.model import DSGridBackbone
+
+    cfg = compose(["backbone=dsgrid", "profile=smoke"])
+    model = instantiate(cfg.backbone, "backbone", scene_info=DEFAULT_SCENE)
+    assert type(model) is DSGridBackbone and model.required_batch_keys == ("sparse_depth",)
+    assert model.depth_lambda == 0.1 and model.max_depth_rays == 32 and model.depth_loss == "mse"
+    assert list(cfg.backbone.resolutions) == [17, 33]  # the grid smoke sizes, inherited
+    bench = compose(["backbone=dsgrid", "profile=bench"])
+    assert bench.backbone.max_depth_rays == 128 and bench.train.steps == compose(["backbone=grid", "profile=bench"]).train.steps
+    with pytest.raises(ConfigError, match="backbone.sigma="):
+        tiny_grid(sigma=-1.0)
+    torch.manual_seed(0)
+    grid = GridBackbone(scene_info=DEFAULT_SCENE, **GRID_TINY).eval()
+    rays = make_random_rays(DEFAULT_SCENE, 16)
+    assert torch.equal(tiny_grid().eval()(rays).rgb, grid(rays).rgb)

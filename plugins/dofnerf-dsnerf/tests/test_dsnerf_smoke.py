@@ -17,9 +17,9 @@ def cache(tmp_path_factory):
     return tmp_path_factory.mktemp("dsnerf-cache")
 
 
-def train(args, tmp_path, cache, timeout=120):
+def train(args, tmp_path, cache, timeout=120, backbone="dsnerf"):
     env = dict(os.environ, OMP_NUM_THREADS="1", DOFNERF_CACHE=str(cache))
-    return run_cli("dofnerf.cli.train", "backbone=dsnerf", "profile=smoke", f"output_root={tmp_path / 'runs'}",
+    return run_cli("dofnerf.cli.train", f"backbone={backbone}", "profile=smoke", f"output_root={tmp_path / 'runs'}",
                    "trainer.enable_progress_bar=false", "trainer.log_every_n_steps=1", "threads=1", *args,
                    timeout=timeout, env=env)
 
@@ -31,7 +31,7 @@ def scene(tmp_path):
     return write_plane_scene(tmp_path / "scene")
 
 
-def _check_run(out, tmp_path):
+def _check_run(out, tmp_path, coarse_expected=True):
     assert out.returncode == 0, out.stdout[-2000:] + out.stderr[-4000:]
     metrics_files = list((tmp_path / "runs").rglob("metrics.json"))
     assert len(metrics_files) == 1
@@ -43,6 +43,7 @@ def _check_run(out, tmp_path):
     depth = [float(r["loss/depth"]) for r in rows if r.get("loss/depth")]
     coarse = [float(r["loss/depth_coarse"]) for r in rows if r.get("loss/depth_coarse")]
     assert len(depth) >= 6 and all(math.isfinite(v) and v > 0 for v in depth + coarse), (depth, coarse)
+    assert bool(coarse) == coarse_expected  # the grid has no coarse network
 
 
 @pytest.mark.slow
@@ -54,6 +55,12 @@ def test_smoke_train_on_a_folder_scene(scene, tmp_path, cache):
 @pytest.mark.slow
 def test_smoke_train_on_the_builtin_scene(tmp_path, cache):
     _check_run(train(["data.sparse_points=groundtruth"], tmp_path, cache, timeout=300), tmp_path)
+
+
+@pytest.mark.slow
+def test_smoke_train_the_grid_variant_on_the_builtin_scene_with_dof(tmp_path, cache):
+    out = train(["data.sparse_points=groundtruth", "method=dof"], tmp_path, cache, timeout=300, backbone="dsgrid")
+    _check_run(out, tmp_path, coarse_expected=False)
 
 
 @pytest.mark.slow

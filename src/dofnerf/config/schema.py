@@ -156,6 +156,10 @@ class LensConfig:
     """data init: none (candidates scatter the pretrained field as if sharp) | mean (the field is taken as
     blurred by the mean squared radius of all training images at each pixel, so a candidate adds only
     the rest: dof/estimate.py)"""
+    init_known_sharp: bool = True
+    """data init: training images the data declares all-in-focus (the f11 capture of a triplet or
+    built-in scene; llff photos with data.photos_sharp=true) start in focus (K = 0, still learnable)
+    without a search (train/lens_search.py); false: the search decides for them too"""
     init_K_scale: float = 1.0
     """data init: the learned K starts at this multiple of the estimate (a field pretrained on captures of
     different focus averages them, so the estimate is low)"""

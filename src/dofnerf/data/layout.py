@@ -45,3 +45,23 @@ def training_kind(index: int, train_mix: str) -> str:
     if train_mix == TRAIN_MIX_ALTERNATE:
         return KIND_BACKGROUND if index % 2 == 1 else KIND_FOREGROUND
     return train_mix
+
+
+def known_sharp(kinds: list[str], layout: str, reference: dict) -> list[bool]:
+    """Per image, whether the data itself declares it all-in-focus: in the triplet layout (and the
+    built-in scenes, which are triplet folders) an image of the all-in-focus capture kind (f11, the
+    small-aperture photo the held-out views are scored against); in the llff layout every photo when the
+    photos are declared sharp (``data.photos_sharp=true``: the reference is the photos themselves and
+    sharp). An llff photo is labelled f11 by default whatever its depth of field, so the label alone
+    declares nothing there.
+
+    Args:
+        kinds: per image, its capture kind; layout: ``triplet`` or ``llff``; reference: the scene's
+            ``extras["reference"]`` (``{"sharp": bool, "source": str}``).
+    Returns:
+        one bool per image.
+    """
+    if layout == "triplet":
+        return [k == KIND_ALL_IN_FOCUS for k in kinds]
+    photos_sharp = bool(reference.get("sharp")) and reference.get("source") == "photos"
+    return [photos_sharp] * len(kinds)

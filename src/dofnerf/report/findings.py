@@ -5,13 +5,17 @@ The supplement's Tables 2-6 show (all-in-focus PSNR, dB):
 - Tables 2 and 3 (shallow depth of field): DoF-NeRF above NeRF on every scene, by at least
   :data:`MIN_MEAN_GAIN_DB` on average;
 - Table 4 (DS-NeRF backbone): DS-NeRF not below NeRF by more than :data:`MAX_DSNERF_DEFICIT_DB` on
-  average (NeRF's cells of the same scenes are taken from any table of the report, e.g. Table 3), and
-  DS-NeRF + DoF above DS-NeRF by at least :data:`MIN_MEAN_GAIN_DB` on average;
+  average (NeRF's cells of the same scenes are taken from the report's other tables, e.g. Table 3,
+  whatever backbone they ran: the built-in tables run the depth loss on the grid backbone beside the
+  grid's Tables 2, 3, 5 and 6), and DS-NeRF + DoF above DS-NeRF by at least :data:`MIN_MEAN_GAIN_DB`
+  on average;
 - Table 5 (all-in-focus images): DoF-NeRF within :data:`MAX_AIF_CHANGE_DB` of NeRF on every scene (the
   plug-in does no harm where nothing is out of focus);
 - Table 6 (ablation): learning both >= learning either one >= NeRF, on every scene.
 
-A finding whose cells are missing is reported as not checked (``holds=None``), never as holding.
+Each table is checked on its own backbone (the backbone of its cells: ``nerf`` in the paper's
+tables, ``grid`` in the built-in ones). A finding whose cells are missing is reported as not checked
+(``holds=None``), never as holding.
 """
 
 from __future__ import annotations
@@ -61,6 +65,22 @@ def _scenes(table) -> list[str]:
     return list(dict.fromkeys(r.scene for r in table.rows))
 
 
+def table_backbone(table) -> str:
+    """The backbone of a table's cells (the most common one; ``nerf`` for a table without cells)."""
+    counts: dict[str, int] = {}
+    for r in table.rows:
+        counts[r.backbone] = counts.get(r.backbone, 0) + 1
+    return max(counts, key=lambda b: counts[b]) if counts else "nerf"
+
+
+def _reference_backbone(tables, table, scene: str) -> Optional[str]:
+    """The backbone of the finished NeRF (baseline) cells of ``scene`` in the other tables, when they
+    agree on one; None when there are none or several."""
+    found = {r.backbone for t in tables if t.table != table.table for r in t.rows
+             if r.scene == scene and r.row == ROW_BASELINE and not r.variant and r.status == "finished"}
+    return found.pop() if len(found) == 1 else None
+
+
 def _gains(tables, table, row: str, base_row: str, backbone: str, base_backbone: str,
            base_table: Optional[int]) -> tuple[dict[str, float], list[str]]:
     """{scene: PSNR(row) - PSNR(base)} over the table's scenes, and the scenes missing a cell."""
@@ -99,21 +119,30 @@ def table_findings(table, tables: Sequence) -> list[Finding]:
     """The findings of ``table`` (a :class:`dofnerf.report.tables.Table`); ``tables``: every table of the
     report (Table 4 takes NeRF's cells from them)."""
     n = table.table
+    backbone = table_backbone(table)
     if n in (2, 3):
-        return [_gain_finding(tables, table, "nerf", "DoF-NeRF", "NeRF")]
+        return [_gain_finding(tables, table, backbone, "DoF-NeRF", "NeRF")]
     if n == 4:
         out = []
         claim = f"DS-NeRF not below NeRF by more than {MAX_DSNERF_DEFICIT_DB:.1f} dB on average"
-        gains, missing = _gains(tables, table, ROW_BASELINE, ROW_BASELINE, "dsnerf", "nerf", None)
+        gains, missing = {}, []
+        for scene in _scenes(table):
+            a = _psnr(tables, n, scene, ROW_BASELINE, backbone)
+            base = _reference_backbone(tables, table, scene)
+            b = None if base is None else _psnr(tables, None, scene, ROW_BASELINE, base)
+            if a is None or b is None:
+                missing.append(scene)
+            else:
+                gains[scene] = a - b
         if missing or not gains:
             out.append(Finding(n, claim, None, f"NeRF or DS-NeRF cells missing for {', '.join(missing) or 'every scene'}"))
         else:
             mean = _mean(gains.values())
             out.append(Finding(n, claim, mean >= -MAX_DSNERF_DEFICIT_DB, f"mean {mean:+.2f} dB; {_fmt(gains)}"))
-        out.append(_gain_finding(tables, table, "dsnerf", "DS-NeRF + DoF", "DS-NeRF", every_scene=False))
+        out.append(_gain_finding(tables, table, backbone, "DS-NeRF + DoF", "DS-NeRF", every_scene=False))
         return out
     if n == 5:
-        gains, missing = _gains(tables, table, DOF_ROW, ROW_BASELINE, "nerf", "nerf", n)
+        gains, missing = _gains(tables, table, DOF_ROW, ROW_BASELINE, backbone, backbone, n)
         claim = f"|DoF-NeRF - NeRF| <= {MAX_AIF_CHANGE_DB:.1f} dB on every all-in-focus scene"
         if missing or not gains:
             return [Finding(n, claim, None, f"cells missing for {', '.join(missing) or 'every scene'}")]
@@ -122,7 +151,7 @@ def table_findings(table, tables: Sequence) -> list[Finding]:
         claim = "both >= aperture only and focus only >= NeRF, on every scene"
         details, holds, missing = [], True, []
         for scene in _scenes(table):
-            values = {row: _psnr(tables, n, scene, row, "nerf")
+            values = {row: _psnr(tables, n, scene, row, backbone)
                       for row in (ROW_BASELINE, "aperture_only", "focus_only", "both")}
             if any(v is None for v in values.values()):
                 missing.append(scene)

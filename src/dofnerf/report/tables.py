@@ -50,7 +50,10 @@ ROW_FLAGS.update({f"released_{k}": v for k, v in list(ROW_FLAGS.items())})
 ROW_FLAGS["released"] = (True, True)
 ROW_LABELS = {"released": "released", "released_aperture_only": "released", "released_focus_only": "released"}
 """Model column of DoF rows: ``ours`` (dofnerf's method) or ``released`` (method dof_paper)."""
-BACKBONE_LABELS = {"nerf": "NeRF", "dsnerf": "DSNeRF", "grid": "Grid"}
+BACKBONE_LABELS = {"nerf": "NeRF", "dsnerf": "DSNeRF", "grid": "Grid", "dsgrid": "DS-Grid"}
+#: The paper's backbone whose numbers are shown beside a stand-in backbone's cells (for orientation:
+#: the built-in tables run the grid, and the depth loss on the grid, where the paper ran NeRF / DS-NeRF).
+REFERENCE_BACKBONE = {"grid": "nerf", "dsgrid": "dsnerf"}
 REFERENCE_CSV = "paper_tables.csv"
 
 
@@ -161,7 +164,8 @@ def build_table(runs: TableRuns, reference: dict) -> Table:
             paper_scene = scene if suite != "bench" else scene_map.get(scene)
             # the paper's numbers are the released method's: a released row shows its dofnerf row's numbers
             ref_row = "both" if key.row == "released" else key.row.removeprefix("released_")
-            ref = reference.get((table, paper_scene, key.backbone, ref_row)) if paper_scene else None
+            ref_backbone = REFERENCE_BACKBONE.get(key.backbone, key.backbone)
+            ref = reference.get((table, paper_scene, ref_backbone, ref_row)) if paper_scene else None
             run = runs.runs.get(key)
             ours: dict[str, Optional[float]] = {m: None for m in METRICS}
             label = (BACKBONE_LABELS.get(key.backbone, key.backbone) if key.row == ROW_BASELINE

@@ -3,7 +3,9 @@
 ``lens.init=data``: for every training image the backbone renders a few patches all-in-focus (sharp
 colour and disparity, :func:`lens_evidence`); :func:`dofnerf.dof.estimate.estimate_lenses` then finds
 one K per lens group and a focus per image whose scatter of the sharp render best explains the observed
-patches, with the in-focus rules of ``lens.init_*``. ``lens.init=truth`` (an oracle for scenes with
+patches, with the in-focus rules of ``lens.init_*``. Images the data declares all-in-focus (the f11
+capture of a triplet scene, or photos with ``data.photos_sharp=true``: :func:`declared_sharp`) start in
+focus without a search (``lens.init_known_sharp``). ``lens.init=truth`` (an oracle for scenes with
 ground truth) writes the true lenses. The values are written into the lens parameters once; the
 module's ``lens_initialised`` flag (saved in checkpoints) keeps a resumed run from searching again.
 """
@@ -18,7 +20,8 @@ from torch import Tensor
 
 from dofnerf.config.schema import LensConfig
 from dofnerf.data.rays import image_rays
-from dofnerf.dof.estimate import ImageEvidence, estimate_lenses, summarise
+from dofnerf.data.layout import known_sharp
+from dofnerf.dof.estimate import ImageEvidence, LensEstimate, estimate_lenses, summarise
 from dofnerf.dof.init import pair_max_radius
 from dofnerf.dof.lens import released_constant_lens
 from dofnerf.dof.units import lens_disparity
@@ -51,10 +54,12 @@ def max_radius_px(lens, units: str, scene_info) -> Tensor:
 
 
 @torch.no_grad()
-def lens_evidence(module, scene, patch_size: int, patches: int) -> dict[int, ImageEvidence]:
+def lens_evidence(module, scene, patch_size: int, patches: int,
+                  images: Optional[list[int]] = None) -> dict[int, ImageEvidence]:
     """Training image index -> :class:`~dofnerf.dof.estimate.ImageEvidence`: ``patches`` patches of
-    ``patch_size`` px on a grid over each training image, rendered by ``module.backbone`` (evaluation
-    mode), with their disparity in the lens model's units and the observed patches."""
+    ``patch_size`` px on a grid over each training image (or each of ``images``), rendered by
+    ``module.backbone`` (evaluation mode), with their disparity in the lens model's units and the
+    observed patches."""
     units = module.cfg.method.units
     chunk = int(module.cfg.eval.chunk_rays)
     P = patch_size
@@ -66,7 +71,7 @@ def lens_evidence(module, scene, patch_size: int, patches: int) -> dict[int, Ima
     was_training = module.backbone.training
     module.backbone.eval()
     evidence = {}
-    for index in scene.train_ids.tolist():
+    for index in (scene.train_ids.tolist() if images is None else images):
         rays = image_rays(scene, index)
         out = module.backbone.render_rays_chunked(rays[sel].to(module.device), chunk=chunk)
         disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=module.scene_info.ndc_near)
@@ -97,16 +102,30 @@ def search_lens(module) -> Optional[dict]:
     scene = module.datamodule.scene
     gamma = float(module.cfg.method.gamma)
     P = min(int(module.cfg.train.patch_size), scene.height, scene.width)
-    evidence = lens_evidence(module, scene, P, int(lens_cfg.init_patches))
-    groups = {i: int(module.lens.group_of_image[i]) for i in evidence}
-    estimates = estimate_lenses(
-        evidence, groups, gamma=gamma, patch_size=P,
-        in_focus_max_radius_px=float(lens_cfg.init_in_focus_max_radius_px),
-        in_focus_tolerance=float(lens_cfg.init_in_focus_tolerance),
-        refine=bool(lens_cfg.init_refine),
-        search=str(lens_cfg.init_search),
-        field_blur=str(lens_cfg.init_field_blur),
-    )
+    train_ids = [int(i) for i in scene.train_ids.tolist()]
+    groups = {i: int(module.lens.group_of_image[i]) for i in train_ids}
+    sharp = declared_sharp(scene, groups) if bool(lens_cfg.init_known_sharp) else []
+    searched = [i for i in train_ids if i not in set(sharp)]
+    estimates = {}
+    if searched:
+        evidence = lens_evidence(module, scene, P, int(lens_cfg.init_patches), images=searched)
+        estimates = estimate_lenses(
+            evidence, {i: groups[i] for i in searched}, gamma=gamma, patch_size=P,
+            in_focus_max_radius_px=float(lens_cfg.init_in_focus_max_radius_px),
+            in_focus_tolerance=float(lens_cfg.init_in_focus_tolerance),
+            refine=bool(lens_cfg.init_refine),
+            search=str(lens_cfg.init_search),
+            field_blur=str(lens_cfg.init_field_blur),
+        )
+    if sharp:
+        # declared all-in-focus by the data: in focus (K = 0, still learnable), no search; the focus
+        # matters only once K grows, and starts at the constant one
+        _, focus = initial_lens_values(lens_cfg, str(module.cfg.method.units), float(module.scene_info.ndc_near))
+        for i in sharp:
+            estimates[i] = LensEstimate(K=0.0, focus_disparity=focus, group=groups[i], mse=float("nan"),
+                                        mse_sharp=float("nan"), max_radius_px=0.0, in_focus=True)
+        print(f"lens init: {len(sharp)} training image(s) declared all-in-focus by the data (f11 captures, or "
+              "data.photos_sharp=true) start in focus without a search (lens.init_known_sharp)", flush=True)
     ids = sorted(estimates)
     index_t = torch.tensor(ids, device=module.lens.raw_K.device)
     module.lens.set_values(
@@ -119,11 +138,27 @@ def search_lens(module) -> Optional[dict]:
     )
     print(f"lens init: {len(ids)} training images searched; {summarise(estimates)} (working units)", flush=True)
     return {
-        int(i): {"K": e.K, "focus_disparity": e.focus_disparity, "group": e.group, "mse": e.mse,
-                 "mse_sharp": e.mse_sharp, "best_blur_max_radius_px": e.max_radius_px, "in_focus": e.in_focus,
+        int(i): {"K": e.K, "focus_disparity": e.focus_disparity, "group": e.group, "mse": _finite(e.mse),
+                 "mse_sharp": _finite(e.mse_sharp), "best_blur_max_radius_px": e.max_radius_px, "in_focus": e.in_focus,
                  "group_gain": e.group_gain, "group_radius_px": e.group_radius_px}
         for i, e in estimates.items()
     }
+
+
+def _finite(value: float) -> Optional[float]:
+    """``value``, or None where it is not finite (a declared-sharp image has no search MSE)."""
+    return value if math.isfinite(value) else None
+
+
+def declared_sharp(scene, groups: dict[int, int]) -> list[int]:
+    """The training images the data declares all-in-focus (:func:`dofnerf.data.layout.known_sharp`)
+    whose lens group holds only such images (an image's K is its group's, so a group that mixes them
+    with other images is searched as a whole). Sorted indices."""
+    extras = scene.extras or {}
+    flags = known_sharp(scene.kinds, str(extras.get("layout", "llff")), dict(extras.get("reference", {})))
+    candidates = {i for i in groups if flags[i]}
+    mixed = {groups[i] for i in groups if not flags[i]}
+    return sorted(i for i in candidates if groups[i] not in mixed)
 
 
 @torch.no_grad()

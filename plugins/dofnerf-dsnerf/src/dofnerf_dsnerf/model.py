@@ -1,6 +1,7 @@
 """DS-NeRF (Deng et al., "Depth-supervised NeRF: Fewer Views and Faster Training for Free", CVPR 2022)
-as a dofnerf backbone: the NeRF backbone plus a depth loss on sparse points, one of two
-(``depth_loss``):
+as dofnerf backbones: the NeRF backbone (``backbone=dsnerf``, :class:`DSNeRFBackbone`) or the grid
+backbone (``backbone=dsgrid``, :class:`DSGridBackbone`) plus a depth loss on sparse points
+(:class:`DepthSupervision`), one of two (``depth_loss``):
 
 - ``mse`` (the default: what the released code's LLFF configs train with, ``depth_loss = True``,
   ``weighted_loss``): the squared error between the ray's expected termination ``sum_k w_k t_k`` and
@@ -53,6 +54,7 @@ import torch
 from torch import Tensor
 
 from dofnerf.api import RenderOutput
+from dofnerf.backbones.grid.model import GridBackbone
 from dofnerf.backbones.nerf.model import NeRFBackbone
 from dofnerf.errors import ConfigError
 from dofnerf.ops.volume import sample_deltas
@@ -165,35 +167,23 @@ def depth_mse_loss_reference(weights, t, target_t, point_weight) -> Tensor:
     return total / m
 
 
-class DSNeRFBackbone(NeRFBackbone):
-    """NeRF (every :class:`~dofnerf.backbones.nerf.model.NeRFBackbone` argument) plus DS-NeRF's depth
-    loss on the sparse-depth rays that the data layer provides as ``batch["sparse_depth"]``.
+class DepthSupervision:
+    """DS-NeRF's depth loss on the sparse-depth rays that the data layer provides as
+    ``batch["sparse_depth"]``, added to a backbone's own loss terms. A mixin: it comes before the
+    backbone class in the bases (``class DSNeRFBackbone(DepthSupervision, NeRFBackbone)``), and the
+    backbone's ``__init__`` calls :meth:`_init_depth_supervision`.
 
-    Args:
-        depth_loss: ``mse`` (the released code's LLFF setting) or ``kl`` (the paper's Eq. 8-9).
-        depth_lambda: lambda_D (DS-NeRF: 0.1, the weight of its MSE depth loss).
-        coarse_lambda: weight of the same loss on the coarse network's weights (None: depth_lambda;
-            0: fine only).
-        sigma: Gaussian width at the mean reprojection error, in ray-parameter units (NDC t for NDC
-            scenes, where t in [0, 1] covers the whole depth range).
-        max_depth_rays: use at most this many of the sparse rays per step (None: all the data layer
-            gives; DS-NeRF uses as many depth rays as colour rays).
-        **nerf_kwargs: the NeRF backbone's arguments (scene_info included).
+    The loss reads ``extras["weights"]`` / ``extras["t_samples"]`` of the rendered sparse rays (and
+    ``coarse_weights`` / ``coarse_t`` where the backbone has a coarse network), which both built-in
+    backbones return; ``extra_losses`` keeps every term of the backbone's own (the grid's
+    regularisers, for one).
     """
 
     required_batch_keys: ClassVar[tuple[str, ...]] = ("sparse_depth",)
 
-    def __init__(
-        self,
-        *args: Any,
-        depth_loss: str = DSNERF_DEFAULTS.depth_loss,
-        depth_lambda: float = DEPTH_LAMBDA,
-        coarse_lambda: Optional[float] = DSNERF_DEFAULTS.coarse_lambda,
-        sigma: float = DSNERF_DEFAULTS.sigma,
-        max_depth_rays: Optional[int] = DSNERF_DEFAULTS.max_depth_rays,
-        **nerf_kwargs: Any,
-    ):
-        super().__init__(*args, **nerf_kwargs)
+    def _init_depth_supervision(self, depth_loss: str, depth_lambda: float, coarse_lambda: Optional[float],
+                                sigma: float, max_depth_rays: Optional[int]) -> None:
+        """Check and keep the depth loss's settings (ConfigError naming the key for a bad value)."""
         if depth_loss not in DEPTH_LOSSES:
             raise ConfigError(f"backbone.depth_loss={depth_loss!r}: expected one of {', '.join(DEPTH_LOSSES)}")
         for key, value in (("depth_lambda", depth_lambda), ("coarse_lambda", coarse_lambda)):
@@ -209,11 +199,13 @@ class DSNeRFBackbone(NeRFBackbone):
         self.sigma = float(sigma)
         self.max_depth_rays = max_depth_rays
 
-    def extra_losses(self, output: RenderOutput, batch: Mapping[str, Any], *, step: int) -> dict[str, Tensor]:
+    def depth_losses(self, batch: Mapping[str, Any]) -> dict[str, Tensor]:
+        """``{"depth": ..., "depth_coarse": ...}`` (weighted) of the batch's sparse-depth rays, rendered
+        here; ``depth_coarse`` only where the backbone has coarse weights and ``coarse_lambda > 0``."""
         sparse = batch.get("sparse_depth")
         if sparse is None:
             raise ConfigError(
-                "backbone dsnerf needs batch['sparse_depth']: set data.sparse_points=colmap or groundtruth"
+                f"{type(self).__name__} needs batch['sparse_depth']: set data.sparse_points=colmap or groundtruth"
             )
         rays = sparse["rays"]
         target_t, point_weight = sparse["t"], sparse["weight"]
@@ -236,3 +228,60 @@ class DSNeRFBackbone(NeRFBackbone):
         if self.coarse_lambda > 0 and "coarse_weights" in ex:
             losses["depth_coarse"] = self.coarse_lambda * loss(ex["coarse_weights"], ex["coarse_t"])
         return losses
+
+    def extra_losses(self, output: RenderOutput, batch: Mapping[str, Any], *, step: int) -> dict[str, Tensor]:
+        losses = dict(super().extra_losses(output, batch, step=step))  # type: ignore[misc]
+        losses.update(self.depth_losses(batch))
+        return losses
+
+
+class DSNeRFBackbone(DepthSupervision, NeRFBackbone):
+    """NeRF (every :class:`~dofnerf.backbones.nerf.model.NeRFBackbone` argument) plus DS-NeRF's depth
+    loss (:class:`DepthSupervision`).
+
+    Args:
+        depth_loss: ``mse`` (the released code's LLFF setting) or ``kl`` (the paper's Eq. 8-9).
+        depth_lambda: lambda_D (DS-NeRF: 0.1, the weight of its MSE depth loss).
+        coarse_lambda: weight of the same loss on the coarse network's weights (None: depth_lambda;
+            0: fine only).
+        sigma: Gaussian width at the mean reprojection error, in ray-parameter units (NDC t for NDC
+            scenes, where t in [0, 1] covers the whole depth range).
+        max_depth_rays: use at most this many of the sparse rays per step (None: all the data layer
+            gives; DS-NeRF uses as many depth rays as colour rays).
+        **nerf_kwargs: the NeRF backbone's arguments (scene_info included).
+    """
+
+    def __init__(
+        self,
+        *args: Any,
+        depth_loss: str = DSNERF_DEFAULTS.depth_loss,
+        depth_lambda: float = DEPTH_LAMBDA,
+        coarse_lambda: Optional[float] = DSNERF_DEFAULTS.coarse_lambda,
+        sigma: float = DSNERF_DEFAULTS.sigma,
+        max_depth_rays: Optional[int] = DSNERF_DEFAULTS.max_depth_rays,
+        **nerf_kwargs: Any,
+    ):
+        super().__init__(*args, **nerf_kwargs)
+        self._init_depth_supervision(depth_loss, depth_lambda, coarse_lambda, sigma, max_depth_rays)
+
+
+class DSGridBackbone(DepthSupervision, GridBackbone):
+    """The grid backbone (every :class:`~dofnerf.backbones.grid.model.GridBackbone` argument) plus
+    DS-NeRF's depth loss (:class:`DepthSupervision`; the same arguments as :class:`DSNeRFBackbone`).
+    The grid has no coarse network, so the loss is on its main samples only (``coarse_lambda`` has no
+    effect). Depth supervision at the grid's cost: the built-in Table 4 (``conf/sweep/bench/tab4.yaml``)
+    runs it beside the grid's Tables 2, 3, 5 and 6.
+    """
+
+    def __init__(
+        self,
+        *args: Any,
+        depth_loss: str = DSNERF_DEFAULTS.depth_loss,
+        depth_lambda: float = DEPTH_LAMBDA,
+        coarse_lambda: Optional[float] = DSNERF_DEFAULTS.coarse_lambda,
+        sigma: float = DSNERF_DEFAULTS.sigma,
+        max_depth_rays: Optional[int] = DSNERF_DEFAULTS.max_depth_rays,
+        **grid_kwargs: Any,
+    ):
+        super().__init__(*args, **grid_kwargs)
+        self._init_depth_supervision(depth_loss, depth_lambda, coarse_lambda, sigma, max_depth_rays)

@@ -1,9 +1,10 @@
 # @package _global_
-# Built-in benchmark stand-in for Table 4: the shallow-DoF protocol (bench/dof.yaml) on the DS-NeRF
-# backbone (plugin dofnerf-dsnerf; built-in scenes ship sparse points for its depth loss).
+# Built-in benchmark stand-in for Table 4: the shallow-DoF protocol (bench/dof.yaml) with DS-NeRF's
+# depth loss (plugin dofnerf-dsnerf; built-in scenes ship sparse points for it), on the grid backbone
+# like the other built-in tables (backbone=dsgrid; backbone=dsnerf runs it on the MLP NeRF, the paper's).
 defaults:
   - bench/dof
-  - override /backbone: dsnerf
+  - override /backbone: dsgrid
   - _self_
 
 data:

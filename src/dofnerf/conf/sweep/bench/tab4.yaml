@@ -1,5 +1,6 @@
 # @package _global_
-# Table 4 on built-in scenes: DS-NeRF vs DS-NeRF + DoF, 2 scenes x 2 = 4 cells (needs the dofnerf-dsnerf plugin).
+# Table 4 on built-in scenes: DS-NeRF vs DS-NeRF + DoF, 2 scenes x 2 = 4 cells (needs the dofnerf-dsnerf plugin;
+# the depth loss on the grid backbone, experiment/bench/dof_dsnerf.yaml).
 #   dofnerf-train +sweep=bench/tab4            (profile=smoke for a seconds-long check)
 # Cells land in ${output_root}/sweeps/bench/tab4/<run_name>; a rerun skips finished cells.
 hydra:
