@@ -62,7 +62,8 @@ def main() -> None:
     parser.add_argument("--width", type=int, default=256)
     parser.add_argument("--height", type=int, default=192)
     parser.add_argument("--views", type=int, default=24)
-    parser.add_argument("--mix", default="alternate", help="which shallow-DoF images: alternate | f4_obj | f4_bak")
+    parser.add_argument("--mix", default="alternate",
+                        help="which images: alternate | f4_obj | f4_bak (shallow DoF) | f11 (the sharp renders, for comparison)")
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--video", action="store_true", help="encode the photos as an mp4 and reconstruct that")
     parser.add_argument("--json", default=None, help="also write the figures to this file")
