@@ -13,7 +13,7 @@ def test_cpu_hd_composes_and_validates(backbone):
     validate_train_config(cfg)
     assert cfg.hydra.runtime.choices.profile == "cpu_hd"
     assert (cfg.data.kind, cfg.data.width, cfg.data.height, cfg.data.num_views) == ("builtin", 504, 378, 24)
-    assert cfg.train.patch_size == 48 and cfg.train.patch_size <= min(cfg.data.width, cfg.data.height)
+    assert cfg.train.patch_size == 96 and cfg.train.patch_size <= min(cfg.data.width, cfg.data.height)
     assert cfg.train.pretrain_steps < cfg.train.steps
 
 

@@ -1,6 +1,7 @@
 # @package _global_
 # The grid backbone under profile=cpu_hd (504x378 on 2 CPU cores): grid_cpu's rates and averages, twice
-# its length (more pixels to fit; UNMEASURED whether this reaches the plateau, see profile/cpu_hd.yaml).
+# its length (more pixels to fit; on the built-in scene the PSNR still rises by 0.1 dB per 200 steps at
+# the end: docs/benchmarks.md, "profile=cpu_hd").
 defaults:
   - grid_cpu
   - _self_

@@ -1,27 +1,28 @@
 # @package _global_
 # Real resolutions on 2 CPU cores: the built-in scene at 504x378 (the paper's LLFF size at factor 8),
-# 24 views, the paper's 48 px joint patches (CoC radii in pixels grow with the image width, about 4x
-# those at 128x96, so the patch keeps the paper's ratio of patch to blur). The backbone's schedule and
-# sizes come from backbone_profile/<backbone>_cpu_hd.yaml (grid: grid_cpu_hd; nerf: the cpu sizes).
+# 24 views. CoC radii in pixels grow with the image width: the built-in cards scene's largest is 6 px at
+# 128x96 and 23.6 px here. A joint patch must hold the blur it fits (the lens search reaches radii up
+# to a quarter of the patch, dof/init.py MAX_RADIUS_FRACTION_OF_PATCH), so the patch is 96 px (9216 rays
+# a joint step). With the paper's 48 px patch the grid's K shrank to an eighth of the truth during the
+# joint phase and DoF-NeRF ended 0.32 dB below NeRF; with 96 px it ends +2.91 dB above it, K within 9%
+# (docs/benchmarks.md, "profile=cpu_hd"; measured on that scene, the only one generated at this size).
+# The backbone's schedule and sizes come from backbone_profile/<backbone>_cpu_hd.yaml (grid:
+# grid_cpu_hd; nerf: the cpu sizes).
 #
 #   dofnerf-train backbone=grid method=dof profile=cpu_hd threads=2
 #
-# Wall time: UNMEASURED (no full run at this size has been made on 2 cores). What is known
-# (docs/benchmarks.md, "Scaling"): a grid step's cost does not depend on the image size (the rays per
-# step are fixed), so the training time is about that of profile=cpu times steps / 1200 and the joint
-# patch's 2304 / 1024 rays; evaluation and the lens search grow with the pixels. The first use
-# generates the 504x378 scene into the cache (Monte-Carlo renders at the scene's default sample counts,
-# about 16x the time of the 128x96 scene: an estimate, not measured at this size).
+# Wall time on 2 cores (machine A of docs/benchmarks.md, grid): about 13 min for DoF-NeRF (611 s of
+# training, 109 s of it the lens search on 96 px patches; 373 ms a joint step) and 3.3 min for NeRF;
+# the first use generates the 504x378 scene into the cache (14.4 min).
 defaults:
   - cpu
   - _self_
-
 data:
   width: 504
   height: 378
   num_views: 24
 train:
-  patch_size: 48
-  anchor_stride: 16
+  patch_size: 96
+  anchor_stride: 32
 eval:
   chunk_rays: 8192
