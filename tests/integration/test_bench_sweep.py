@@ -45,7 +45,7 @@ def test_bench_tab6_smoke_sweep_and_report(tmp_path):
     md = (tmp_path / "report" / "tab6.md").read_text()
     assert "All cells finished." in md and "**" in md
     assert (tmp_path / "report" / "plots" / "tab6_psnr_vs_time.png").is_file()
-    assert "| 6 | deep | nerf |" in (tmp_path / "report" / "cost.md").read_text()
+    assert "| 6 | deep | grid |" in (tmp_path / "report" / "cost.md").read_text()  # the built-in tables run the grid
 
     again = _run(sweep, tmp_path)
     assert again.returncode == 0

@@ -79,7 +79,7 @@ def test_cli_lists_plugins_with_import_check(capsys):
         assert row["ok"] is True, row
         assert row["message"].startswith("ok: ")
         assert set(row) == {"name", "distribution", "version", "config_package", "ok", "message"}
-    assert rows["dsnerf"]["message"] == "ok: dofnerf_dsnerf.model.DSNeRFBackbone"
+    assert rows["dsnerf"]["message"] == "ok: dofnerf_dsnerf.model.DSNeRFBackbone, dofnerf_dsnerf.model.DSGridBackbone"
     assert rows["example"]["distribution"] == "dofnerf-example" and rows["example"]["version"] == "0.1.0"
     # exit status: 0 exactly when every discovered plugin imports
     assert out.returncode == (0 if all(r["ok"] for r in rows.values()) else 1)
