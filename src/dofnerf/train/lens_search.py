@@ -105,7 +105,8 @@ def search_lens(module) -> Optional[dict]:
     train_ids = [int(i) for i in scene.train_ids.tolist()]
     groups = {i: int(module.lens.group_of_image[i]) for i in train_ids}
     sharp = declared_sharp(scene, groups) if bool(lens_cfg.init_known_sharp) else []
-    searched = [i for i in train_ids if i not in set(sharp)]
+    sharp_set = set(sharp)
+    searched = [i for i in train_ids if i not in sharp_set]
     estimates = {}
     if searched:
         evidence = lens_evidence(module, scene, P, int(lens_cfg.init_patches), images=searched)
@@ -136,7 +137,8 @@ def search_lens(module) -> Optional[dict]:
         # Table 6's "fixed" rows: a frozen parameter is fixed at this estimate (lens.fixed_at=estimate)
         frozen_too=str(lens_cfg.fixed_at) == "estimate",
     )
-    print(f"lens init: {len(ids)} training images searched; {summarise(estimates)} (working units)", flush=True)
+    print(f"lens init: {len(searched)} of {len(ids)} training images searched; {summarise(estimates)} (working units)",
+          flush=True)
     return {
         int(i): {"K": e.K, "focus_disparity": e.focus_disparity, "group": e.group, "mse": _finite(e.mse),
                  "mse_sharp": _finite(e.mse_sharp), "best_blur_max_radius_px": e.max_radius_px, "in_focus": e.in_focus,
