@@ -169,21 +169,42 @@ def depth_mse_loss_reference(weights, t, target_t, point_weight) -> Tensor:
 
 class DepthSupervision:
     """DS-NeRF's depth loss on the sparse-depth rays that the data layer provides as
-    ``batch["sparse_depth"]``, added to a backbone's own loss terms. A mixin: it comes before the
-    backbone class in the bases (``class DSNeRFBackbone(DepthSupervision, NeRFBackbone)``), and the
-    backbone's ``__init__`` calls :meth:`_init_depth_supervision`.
+    ``batch["sparse_depth"]``, added to a backbone's own loss terms. A mixin that comes before the
+    backbone class in the bases (``class DSNeRFBackbone(DepthSupervision, NeRFBackbone)``): its
+    ``__init__`` takes the depth loss's arguments and hands every other one to the backbone's.
 
     The loss reads ``extras["weights"]`` / ``extras["t_samples"]`` of the rendered sparse rays (and
     ``coarse_weights`` / ``coarse_t`` where the backbone has a coarse network), which both built-in
     backbones return; ``extra_losses`` keeps every term of the backbone's own (the grid's
     regularisers, for one).
+
+    Args:
+        depth_loss: ``mse`` (the released code's LLFF setting) or ``kl`` (the paper's Eq. 8-9).
+        depth_lambda: lambda_D (DS-NeRF: 0.1, the weight of its MSE depth loss).
+        coarse_lambda: weight of the same loss on the coarse network's weights (None: depth_lambda;
+            0: fine only; no effect on a backbone without a coarse network).
+        sigma: Gaussian width at the mean reprojection error, in ray-parameter units (NDC t for NDC
+            scenes, where t in [0, 1] covers the whole depth range).
+        max_depth_rays: use at most this many of the sparse rays per step (None: all the data layer
+            gives; DS-NeRF uses as many depth rays as colour rays).
+        **backbone_kwargs: the backbone's arguments (scene_info included).
+    Raises:
+        ConfigError naming the key for a bad value.
     """
 
     required_batch_keys: ClassVar[tuple[str, ...]] = ("sparse_depth",)
 
-    def _init_depth_supervision(self, depth_loss: str, depth_lambda: float, coarse_lambda: Optional[float],
-                                sigma: float, max_depth_rays: Optional[int]) -> None:
-        """Check and keep the depth loss's settings (ConfigError naming the key for a bad value)."""
+    def __init__(
+        self,
+        *args: Any,
+        depth_loss: str = DSNERF_DEFAULTS.depth_loss,
+        depth_lambda: float = DEPTH_LAMBDA,
+        coarse_lambda: Optional[float] = DSNERF_DEFAULTS.coarse_lambda,
+        sigma: float = DSNERF_DEFAULTS.sigma,
+        max_depth_rays: Optional[int] = DSNERF_DEFAULTS.max_depth_rays,
+        **backbone_kwargs: Any,
+    ):
+        super().__init__(*args, **backbone_kwargs)  # type: ignore[call-arg]
         if depth_loss not in DEPTH_LOSSES:
             raise ConfigError(f"backbone.depth_loss={depth_loss!r}: expected one of {', '.join(DEPTH_LOSSES)}")
         for key, value in (("depth_lambda", depth_lambda), ("coarse_lambda", coarse_lambda)):
@@ -237,51 +258,13 @@ class DepthSupervision:
 
 class DSNeRFBackbone(DepthSupervision, NeRFBackbone):
     """NeRF (every :class:`~dofnerf.backbones.nerf.model.NeRFBackbone` argument) plus DS-NeRF's depth
-    loss (:class:`DepthSupervision`).
-
-    Args:
-        depth_loss: ``mse`` (the released code's LLFF setting) or ``kl`` (the paper's Eq. 8-9).
-        depth_lambda: lambda_D (DS-NeRF: 0.1, the weight of its MSE depth loss).
-        coarse_lambda: weight of the same loss on the coarse network's weights (None: depth_lambda;
-            0: fine only).
-        sigma: Gaussian width at the mean reprojection error, in ray-parameter units (NDC t for NDC
-            scenes, where t in [0, 1] covers the whole depth range).
-        max_depth_rays: use at most this many of the sparse rays per step (None: all the data layer
-            gives; DS-NeRF uses as many depth rays as colour rays).
-        **nerf_kwargs: the NeRF backbone's arguments (scene_info included).
-    """
-
-    def __init__(
-        self,
-        *args: Any,
-        depth_loss: str = DSNERF_DEFAULTS.depth_loss,
-        depth_lambda: float = DEPTH_LAMBDA,
-        coarse_lambda: Optional[float] = DSNERF_DEFAULTS.coarse_lambda,
-        sigma: float = DSNERF_DEFAULTS.sigma,
-        max_depth_rays: Optional[int] = DSNERF_DEFAULTS.max_depth_rays,
-        **nerf_kwargs: Any,
-    ):
-        super().__init__(*args, **nerf_kwargs)
-        self._init_depth_supervision(depth_loss, depth_lambda, coarse_lambda, sigma, max_depth_rays)
+    loss (:class:`DepthSupervision`, whose arguments it adds)."""
 
 
 class DSGridBackbone(DepthSupervision, GridBackbone):
     """The grid backbone (every :class:`~dofnerf.backbones.grid.model.GridBackbone` argument) plus
-    DS-NeRF's depth loss (:class:`DepthSupervision`; the same arguments as :class:`DSNeRFBackbone`).
-    The grid has no coarse network, so the loss is on its main samples only (``coarse_lambda`` has no
-    effect). Depth supervision at the grid's cost: the built-in Table 4 (``conf/sweep/bench/tab4.yaml``)
-    runs it beside the grid's Tables 2, 3, 5 and 6.
+    DS-NeRF's depth loss (:class:`DepthSupervision`, whose arguments it adds). The grid has no coarse
+    network, so the loss is on its main samples only (``coarse_lambda`` has no effect). Depth
+    supervision at the grid's cost: the built-in Table 4 (``conf/sweep/bench/tab4.yaml``) runs it beside
+    the grid's Tables 2, 3, 5 and 6.
     """
-
-    def __init__(
-        self,
-        *args: Any,
-        depth_loss: str = DSNERF_DEFAULTS.depth_loss,
-        depth_lambda: float = DEPTH_LAMBDA,
-        coarse_lambda: Optional[float] = DSNERF_DEFAULTS.coarse_lambda,
-        sigma: float = DSNERF_DEFAULTS.sigma,
-        max_depth_rays: Optional[int] = DSNERF_DEFAULTS.max_depth_rays,
-        **grid_kwargs: Any,
-    ):
-        super().__init__(*args, **grid_kwargs)
-        self._init_depth_supervision(depth_loss, depth_lambda, coarse_lambda, sigma, max_depth_rays)
