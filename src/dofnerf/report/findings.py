@@ -21,7 +21,7 @@ tables, ``grid`` in the built-in ones). A finding whose cells are missing is rep
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 from dofnerf.report.collect import ROW_BASELINE
 
@@ -81,13 +81,15 @@ def _reference_backbone(tables, table, scene: str) -> Optional[str]:
     return found.pop() if len(found) == 1 else None
 
 
-def _gains(tables, table, row: str, base_row: str, backbone: str, base_backbone: str,
+def _gains(tables, table, row: str, base_row: str, backbone: str, base_backbone_of: Callable[[str], Optional[str]],
            base_table: Optional[int]) -> tuple[dict[str, float], list[str]]:
-    """{scene: PSNR(row) - PSNR(base)} over the table's scenes, and the scenes missing a cell."""
+    """{scene: PSNR(row) - PSNR(base)} over the table's scenes, and the scenes missing a cell; the base
+    cell of a scene is of backbone ``base_backbone_of(scene)`` (None: no base cell)."""
     gains, missing = {}, []
     for scene in _scenes(table):
         a = _psnr(tables, table.table, scene, row, backbone)
-        b = _psnr(tables, base_table, scene, base_row, base_backbone)
+        base_backbone = base_backbone_of(scene)
+        b = None if base_backbone is None else _psnr(tables, base_table, scene, base_row, base_backbone)
         if a is None or b is None:
             missing.append(scene)
         else:
@@ -105,7 +107,7 @@ def _mean(values) -> float:
 
 
 def _gain_finding(tables, table, backbone: str, name: str, base_name: str, *, every_scene: bool = True) -> Finding:
-    gains, missing = _gains(tables, table, DOF_ROW, ROW_BASELINE, backbone, backbone, table.table)
+    gains, missing = _gains(tables, table, DOF_ROW, ROW_BASELINE, backbone, lambda _scene: backbone, table.table)
     where = " on every scene," if every_scene else ""
     claim = f"{name} above {base_name}{where} by >= {MIN_MEAN_GAIN_DB:+.1f} dB on average"
     if missing or not gains:
@@ -125,15 +127,8 @@ def table_findings(table, tables: Sequence) -> list[Finding]:
     if n == 4:
         out = []
         claim = f"DS-NeRF not below NeRF by more than {MAX_DSNERF_DEFICIT_DB:.1f} dB on average"
-        gains, missing = {}, []
-        for scene in _scenes(table):
-            a = _psnr(tables, n, scene, ROW_BASELINE, backbone)
-            base = _reference_backbone(tables, table, scene)
-            b = None if base is None else _psnr(tables, None, scene, ROW_BASELINE, base)
-            if a is None or b is None:
-                missing.append(scene)
-            else:
-                gains[scene] = a - b
+        gains, missing = _gains(tables, table, ROW_BASELINE, ROW_BASELINE, backbone,
+                                lambda scene: _reference_backbone(tables, table, scene), None)
         if missing or not gains:
             out.append(Finding(n, claim, None, f"NeRF or DS-NeRF cells missing for {', '.join(missing) or 'every scene'}"))
         else:
@@ -142,7 +137,7 @@ def table_findings(table, tables: Sequence) -> list[Finding]:
         out.append(_gain_finding(tables, table, backbone, "DS-NeRF + DoF", "DS-NeRF", every_scene=False))
         return out
     if n == 5:
-        gains, missing = _gains(tables, table, DOF_ROW, ROW_BASELINE, backbone, backbone, n)
+        gains, missing = _gains(tables, table, DOF_ROW, ROW_BASELINE, backbone, lambda _scene: backbone, n)
         claim = f"|DoF-NeRF - NeRF| <= {MAX_AIF_CHANGE_DB:.1f} dB on every all-in-focus scene"
         if missing or not gains:
             return [Finding(n, claim, None, f"cells missing for {', '.join(missing) or 'every scene'}")]
