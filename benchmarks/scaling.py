@@ -19,6 +19,13 @@ slope in log-log over the sizes (and of ``cost ~ views^b`` over the view counts)
 rendered with ``--aa-samples`` / ``--lens-samples`` Monte-Carlo rays per pixel (few by default: the
 costs do not depend on image noise; see :mod:`benchmarks.bench_scenes`) and cached in ``<out>/scenes``;
 finished runs in ``<out>/runs`` are reused, so an interrupted benchmark continues.
+
+``--repeats N`` trains every cell N times (``seed=0 .. N-1``): one run's median step time moves by up to a
+quarter between processes on a shared 2-core machine, so a size effect of that order needs repeats to
+be told from noise. With repeats the table lists every run, the exponents are fitted to the median over
+the repeats, and two more tables give, per cost, how much the medians vary across sizes
+(:func:`size_variation`, the "independent of image size within 20%" check) and how much the repeats of
+one cell spread (:func:`repeat_spread`, the noise it is read against).
 """
 
 from __future__ import annotations
@@ -40,6 +47,8 @@ PLATEAU_DB = 0.3
 #: ``eval.curve_views`` of the runs: more than any scene's test views, so every curve point is the mean
 #: over all test views (as in benchmarks.backbones).
 CURVE_ALL_TEST_VIEWS = 10_000
+#: The per-step costs whose variation across sizes and spread across repeats are tabulated.
+STEP_COSTS = ("pretrain_ms_per_step", "joint_ms_per_step")
 #: The costs that get a fitted exponent, with their axis labels.
 COSTS = {
     "pretrain_ms_per_step": "ms per pretrain step",
@@ -118,6 +127,71 @@ def row_from_metrics(metrics: dict, *, backbone: str, method: str, width: int, h
     )
 
 
+def _median(values: list[float]) -> float:
+    v = sorted(values)
+    mid = len(v) // 2
+    return v[mid] if len(v) % 2 else 0.5 * (v[mid - 1] + v[mid])
+
+
+def _cell_key(row: dict) -> tuple:
+    return (row["backbone"], row["method"], row["width"], row["height"], row["views"], row["series"])
+
+
+def median_rows(rows: list[dict]) -> list[dict]:
+    """One row per cell (backbone, method, size, views, series): every cost and the PSNR is the median
+    over the cell's repeats (None where no repeat has a value), ``repeats`` how many runs it has; in
+    the order the cells first appear."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(_cell_key(r), []).append(r)
+    out = []
+    for members in groups.values():
+        row = {k: v for k, v in members[0].items() if k not in ("repeat", "run_dir")}
+        for key in (*COSTS, "psnr", "train_seconds"):
+            values = [m[key] for m in members if m.get(key) is not None]
+            row[key] = _median(values) if values else None
+        row["repeats"] = len(members)
+        out.append(row)
+    return out
+
+
+def size_variation(cell_rows: list[dict]) -> dict:
+    """{"<backbone>/<method>": {cost: max / min - 1}} of each per-step cost over the sizes of the size
+    series (one value per size: pass :func:`median_rows`); None with fewer than two sizes."""
+    out = {}
+    for key in sorted({(r["backbone"], r["method"]) for r in cell_rows}):
+        sel = [r for r in cell_rows if (r["backbone"], r["method"]) == key]
+        out[f"{key[0]}/{key[1]}"] = {}
+        for cost in STEP_COSTS:
+            values = [r[cost] for r in sel if r.get(cost)]
+            out[f"{key[0]}/{key[1]}"][cost] = max(values) / min(values) - 1.0 if len(values) >= 2 else None
+    return out
+
+
+def repeat_spread(rows: list[dict]) -> dict:
+    """{"<backbone>/<method> <W>x<H> <views>": {cost: (max - min) / median}} of each per-step cost over
+    the repeats of one cell; None with fewer than two repeats."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault(_cell_key(r), []).append(r)
+    out = {}
+    for (backbone, method, w, h, views, _), members in groups.items():
+        spread = {}
+        for cost in STEP_COSTS:
+            values = [m[cost] for m in members if m.get(cost)]
+            spread[cost] = (max(values) - min(values)) / _median(values) if len(values) >= 2 else None
+        out[f"{backbone}/{method} {w}x{h} {views}"] = spread
+    return out
+
+
+def variation_markdown(title: str, table: dict) -> list[str]:
+    lines = [title, "", "| | " + " | ".join(STEP_COSTS) + " |", "|---" * (len(STEP_COSTS) + 1) + "|"]
+    for key, values in table.items():
+        lines.append(f"| {key} | " + " | ".join("-" if values[c] is None else f"{100 * values[c]:.0f}%"
+                                                for c in STEP_COSTS) + " |")
+    return lines
+
+
 def exponents(rows: list[dict], axis: str) -> dict:
     """{"<backbone>/<method>": {cost: exponent}} of each cost against ``axis`` (``pixels`` or ``views``)."""
     out = {}
@@ -131,13 +205,16 @@ def _f(value, fmt: str) -> str:
     return "-" if value is None else format(value, fmt)
 
 
-def table_markdown(rows: list[dict]) -> list[str]:
-    lines = ["| backbone | method | size | views | steps | PSNR dB | pretrain ms/step | joint ms/step | "
+def table_markdown(rows: list[dict], column: Optional[str] = None) -> list[str]:
+    """The runs (or cells) as a Markdown table; ``column`` ("repeat" or "repeats") adds that field."""
+    extra = f" {column} |" if column else ""
+    lines = ["| backbone | method | size | views |" + extra + " steps | PSNR dB | pretrain ms/step | joint ms/step | "
              f"s to final-{PLATEAU_DB} dB | peak MiB | lens search s | s / test image |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|" + ("---|" if column else "") + "---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(
-            f"| {r['backbone']} | {r['method']} | {r['width']}x{r['height']} | {r['views']} | {r['steps']} | "
+            f"| {r['backbone']} | {r['method']} | {r['width']}x{r['height']} | {r['views']} |"
+            + (f" {r.get(column)} |" if column else "") + f" {r['steps']} | "
             f"{_f(r['psnr'], '.2f')} | {_f(r['pretrain_ms_per_step'], '.1f')} | {_f(r['joint_ms_per_step'], '.1f')} | "
             f"{_f(r['seconds_to_plateau'], '.1f')} | {_f(r['peak_memory_mb'], '.0f')} | "
             f"{_f(r['lens_search_seconds'], '.2f')} | {_f(r['render_seconds_per_image'], '.2f')} |")
@@ -187,13 +264,14 @@ def write_plot(path: Path, rows: list[dict]) -> Optional[str]:
 
 
 def run_cell(out: Path, folder: Path, backbone: str, method: str, profile: str, steps: Optional[tuple[int, int]],
-             threads: int, overrides: list[str], curve_points: int = 6) -> dict:
-    """Train one (scene, backbone, method) cell with dofnerf-train (reusing a finished run); its metrics."""
+             threads: int, overrides: list[str], curve_points: int = 6, seed: int = 0) -> dict:
+    """Train one (scene, backbone, method) cell with dofnerf-train, training seed ``seed`` (reusing a
+    finished run); its metrics."""
     root = out / "runs"
     cmd = [sys.executable, "-m", "dofnerf.cli.train", f"backbone={backbone}", f"method={method}", f"profile={profile}",
            f"output_root={root}", "hydra/job_logging=disabled", "hydra/hydra_logging=disabled",
            f"eval.curve_views={CURVE_ALL_TEST_VIEWS}", f"threads={threads}", "trainer.enable_progress_bar=false",
-           *scene_overrides(folder)]
+           f"seed={seed}", *scene_overrides(folder)]
     if steps is not None:
         total, pretrain = steps
         cmd += [f"train.steps={total}", f"train.pretrain_steps={pretrain}", f"train.lr_decay_steps={total}",
@@ -209,7 +287,7 @@ def run_cell(out: Path, folder: Path, backbone: str, method: str, profile: str, 
     run_dir = next((ln.rsplit("-> ", 1)[1].strip() for ln in done if ln.startswith("done:")), None)
     found = [Path(run_dir) / "metrics.json"] if run_dir else []
     found = [p for p in found if p.is_file()] or sorted(
-        root.glob(f"*-{folder.name}/{method}-{backbone}-*/metrics.json"), key=lambda p: p.stat().st_mtime)
+        root.glob(f"*-{folder.name}/{method}-{backbone}-*-s{seed}[-_]*/metrics.json"), key=lambda p: p.stat().st_mtime)
     if not found:
         raise SystemExit(f"error: no metrics.json for {backbone}/{method} on {folder.name} under {root}")
     return json.loads(found[-1].read_text())
@@ -227,9 +305,11 @@ def cell_pairs(series: str, size_pairs: list, view_pairs: list) -> list[tuple[st
     return out
 
 
-def finished_metrics(root: Path, scene: str, backbone: str, method: str) -> Optional[dict]:
-    """The newest finished run of (backbone, method) on benchmark scene ``scene`` under ``root``, or None."""
-    found = sorted(root.glob(f"*-{scene}/{method}-{backbone}-*/metrics.json"), key=lambda p: p.stat().st_mtime)
+def finished_metrics(root: Path, scene: str, backbone: str, method: str, seed: int = 0) -> Optional[dict]:
+    """The newest finished run of (backbone, method) with training seed ``seed`` on benchmark scene
+    ``scene`` under ``root``, or None."""
+    found = sorted(root.glob(f"*-{scene}/{method}-{backbone}-*-s{seed}[-_]*/metrics.json"),
+                   key=lambda p: p.stat().st_mtime)
     return json.loads(found[-1].read_text()) if found else None
 
 
@@ -265,6 +345,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     parser.add_argument("--aa-samples", type=int, default=4, help="scene rays per all-in-focus pixel")
     parser.add_argument("--lens-samples", type=int, default=16, help="scene rays per blurred pixel")
     parser.add_argument("--threads", type=int, default=1, help="torch threads per run (default 1)")
+    parser.add_argument("--repeats", type=int, default=1,
+                        help="runs per cell (seed=0..N-1); the exponents use the median over them (default 1)")
     parser.add_argument("--quick", action="store_true",
                         help="tiny sizes and profile=smoke (for tests): 32x24 and 48x36, 6 and 8 views")
     parser.add_argument("--collect-only", action="store_true",
@@ -274,6 +356,8 @@ def main(argv: Optional[list[str]] = None) -> int:
     if args.quick:
         args.sizes, args.size_views, args.views, args.views_size = "32x24,48x36", 8, "6,8", "32x24"
         args.profile, args.steps, args.aa_samples, args.lens_samples = "smoke", "profile", 1, 2
+    if args.repeats < 1:
+        raise SystemExit(f"error: --repeats {args.repeats}: expected a count >= 1")
     args.sizes = [parse_size(s) for s in args.sizes.split(",") if s]
     args.views_size = parse_size(args.views_size)
     try:
@@ -302,32 +386,38 @@ def main(argv: Optional[list[str]] = None) -> int:
         if args.collect_only:
             folder = out / "scenes" / scene_key("cards", w, h, v, args.aa_samples, args.lens_samples)
             for backbone, method, label in cell_pairs(series, size_pairs, view_pairs):
-                found = finished_metrics(out / "runs", folder.name, backbone, method)
-                if found is None:
-                    missing.append(f"{backbone}/{method} {w}x{h} {v} views")
-                    continue
-                rows.append({**row_from_metrics(found, backbone=backbone, method=method, width=w, height=h, views=v),
-                             "series": label})
+                for seed in range(args.repeats):
+                    found = finished_metrics(out / "runs", folder.name, backbone, method, seed)
+                    if found is None:
+                        missing.append(f"{backbone}/{method} {w}x{h} {v} views"
+                                       + (f" seed {seed}" if args.repeats > 1 else ""))
+                        continue
+                    rows.append({**row_from_metrics(found, backbone=backbone, method=method, width=w, height=h,
+                                                    views=v), "series": label, "repeat": seed})
             continue
         folder, seconds = bench_scene(out / "scenes", "cards", w, h, v, aa_samples=args.aa_samples,
                                       lens_samples=args.lens_samples)
         generation[folder.name] = seconds
         print(f"[{i + 1}/{len(cells)}] {folder.name} ({series} series; generated in {seconds:.0f} s)", flush=True)
-        for backbone, method, label in cell_pairs(series, size_pairs, view_pairs):
-            metrics = run_cell(out, folder, backbone, method, args.profile, steps_of.get(backbone), args.threads,
-                               args.overrides, args.curve_points)
-            rows.append({**row_from_metrics(metrics, backbone=backbone, method=method, width=w, height=h, views=v),
-                         "series": label})
-    size_rows = [r for r in rows if r["series"] in ("size", "both")]
-    view_rows = [r for r in rows if r["series"] in ("views", "both")]
+        for seed in range(args.repeats):  # the repeats interleave: a slow spell of the machine spreads over cells
+            for backbone, method, label in cell_pairs(series, size_pairs, view_pairs):
+                metrics = run_cell(out, folder, backbone, method, args.profile, steps_of.get(backbone), args.threads,
+                                   args.overrides, args.curve_points, seed=seed)
+                rows.append({**row_from_metrics(metrics, backbone=backbone, method=method, width=w, height=h, views=v),
+                             "series": label, "repeat": seed})
+    cells_rows = median_rows(rows)
+    size_rows = [r for r in cells_rows if r["series"] in ("size", "both")]
+    view_rows = [r for r in cells_rows if r["series"] in ("views", "both")]
     fits = {"pixels": exponents(size_rows, "pixels"), "views": exponents(view_rows, "views")}
+    variation = {"sizes": size_variation(size_rows), "repeats": repeat_spread(rows) if args.repeats > 1 else {}}
     plot_note = write_plot(out / "scaling.png", size_rows)
     result = dict(
         command=" ".join(["python -m benchmarks.scaling", *(argv if argv is not None else sys.argv[1:])]),
         date=time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), profile=args.profile,
         steps={b: list(s) for b, s in steps_of.items()} or "profile", threads=args.threads,
         scene_samples=dict(aa_samples=args.aa_samples, lens_samples=args.lens_samples),
-        scene_generation_seconds=generation, plateau_db=PLATEAU_DB, rows=rows, exponents=fits,
+        repeats=args.repeats, scene_generation_seconds=generation, plateau_db=PLATEAU_DB, rows=rows,
+        cells=cells_rows, exponents=fits, step_variation=variation,
         plot=None if plot_note else "scaling.png", plot_note=plot_note, not_run=missing,
         wall_seconds=time.perf_counter() - started,
     )
@@ -336,7 +426,13 @@ def main(argv: Optional[list[str]] = None) -> int:
           f"`{result['command']}`, {result['date']}, device {rows[0]['device'] if rows else '?'}, "
           f"{args.threads} thread(s) per run, profile={args.profile}, steps {result['steps']}, scenes rendered with "
           f"{args.aa_samples} / {args.lens_samples} rays per sharp / blurred pixel; wall {result['wall_seconds']:.0f} s.",
-          "", *table_markdown(rows), "", *exponent_markdown(fits["pixels"], "pixels"), "",
+          "", *table_markdown(rows, "repeat" if args.repeats > 1 else None), "",
+          *(["Median over the repeats:", "", *table_markdown(cells_rows, "repeats"), ""] if args.repeats > 1 else []),
+          *variation_markdown("Variation of the per-step costs across sizes (max / min - 1 of the "
+                              + ("medians" if args.repeats > 1 else "runs") + "):", variation["sizes"]), "",
+          *(variation_markdown("Spread of the repeats of one cell ((max - min) / median):", variation["repeats"]) + [""]
+            if args.repeats > 1 else []),
+          *exponent_markdown(fits["pixels"], "pixels"), "",
           *exponent_markdown(fits["views"], "views"), "",
           "Plot: scaling.png" if plot_note is None else f"Plot: not written ({plot_note}).",
           *([f"Not run (no finished run): {', '.join(missing)}."] if missing else [])]

@@ -115,3 +115,52 @@ def test_collect_only_tabulates_finished_runs_and_lists_the_rest(tmp_path):
     assert result["not_run"] == ["grid/dof 48x36 8 views", "grid/dof 32x24 6 views"]
     assert "Not run (no finished run)" in (out / "scaling.md").read_text()
     assert not (out / "scenes").exists()  # nothing generated, nothing trained
+
+
+def _row(width, repeat, pretrain, joint, method="dof"):
+    return dict(backbone="grid", method=method, width=width, height=width * 3 // 4, pixels=width * width * 3 // 4,
+                views=24, series="size", repeat=repeat, steps=10, psnr=20.0 + repeat, train_seconds=1.0,
+                pretrain_ms_per_step=pretrain, joint_ms_per_step=joint, seconds_to_plateau=None,
+                peak_memory_mb=900.0, lens_search_seconds=1.0, render_seconds_per_image=0.1, run_dir=None)
+
+
+def test_repeats_give_medians_variation_across_sizes_and_spread():
+    # two sizes x three repeats: one slow repeat per size does not move the medians
+    rows = [_row(128, 0, 30.0, 50.0), _row(128, 1, 40.0, 52.0), _row(128, 2, 31.0, 51.0),
+            _row(256, 0, 33.0, 55.0), _row(256, 1, 32.0, 54.0), _row(256, 2, 24.0, None)]
+    cells = scaling.median_rows(rows)
+    assert [(c["width"], c["repeats"]) for c in cells] == [(128, 3), (256, 3)]
+    assert cells[0]["pretrain_ms_per_step"] == 31.0 and cells[1]["pretrain_ms_per_step"] == 32.0
+    assert cells[1]["joint_ms_per_step"] == pytest.approx(54.5)  # the median of the two runs that have one
+    assert cells[0]["psnr"] == 21.0 and cells[0]["seconds_to_plateau"] is None
+    variation = scaling.size_variation(cells)["grid/dof"]
+    assert variation["pretrain_ms_per_step"] == pytest.approx(32.0 / 31.0 - 1.0)
+    assert variation["joint_ms_per_step"] == pytest.approx(54.5 / 51.0 - 1.0)
+    spread = scaling.repeat_spread(rows)
+    assert spread["grid/dof 128x96 24"]["pretrain_ms_per_step"] == pytest.approx(10.0 / 31.0)
+    assert spread["grid/dof 256x192 24"]["joint_ms_per_step"] == pytest.approx(1.0 / 54.5)
+    # one size or one repeat: no figure rather than a zero
+    assert scaling.size_variation(cells[:1])["grid/dof"]["pretrain_ms_per_step"] is None
+    assert scaling.repeat_spread(rows[:1])["grid/dof 128x96 24"]["pretrain_ms_per_step"] is None
+    lines = scaling.variation_markdown("t", {"grid/dof": variation})
+    assert lines[-1] == "| grid/dof | 3% | 7% |"
+
+
+def test_collect_only_with_repeats_reads_each_seed(tmp_path):
+    out = tmp_path / "bench"
+    scene = "cards-32x24-n8-aa1-ls2"
+    for seed, ms in ((0, 30.0), (1, 36.0), (10, 99.0)):  # seed 10 must not be read as seed 1
+        run = out / "runs" / f"path-{scene}" / f"dof-grid-learn_both-smoke-s{seed}-h{seed}"
+        run.mkdir(parents=True)
+        (run / "metrics.json").write_text(json.dumps({
+            "steps": 12, "metrics": {"psnr": 12.0}, "timing_ms": {"pretrain_step_ms": ms, "joint_step_ms": 40.0},
+            "curve": [], "device": "cpu"}))
+    assert scaling.main(["--quick", "--pairs", "grid/dof", "--repeats", "2", "--collect-only", "--out", str(out)]) == 0
+    result = json.loads((out / "scaling.json").read_text())
+    assert [(r["width"], r["repeat"], r["pretrain_ms_per_step"]) for r in result["rows"]] == [(32, 0, 30.0), (32, 1, 36.0)]
+    assert result["cells"][0]["pretrain_ms_per_step"] == 33.0 and result["cells"][0]["repeats"] == 2
+    assert "grid/dof 48x36 8 views seed 0" in result["not_run"]
+    md = (out / "scaling.md").read_text()
+    assert "Median over the repeats" in md and "Spread of the repeats" in md
+    with pytest.raises(SystemExit, match="--repeats"):
+        scaling.main(["--repeats", "0", "--out", str(out)])

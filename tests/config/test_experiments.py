@@ -6,7 +6,7 @@ import pytest
 from omegaconf import OmegaConf
 
 import dofnerf.data.scenes.catalog as catalog
-from dofnerf.config import CONF_DIR, compose
+from dofnerf.config import CONF_DIR, compose, config_hash
 from dofnerf.plugins import discover_plugins
 from dofnerf.report.collect import expand_sweep, key_from_config
 
@@ -101,6 +101,19 @@ def test_bench_profile_override_wins():
     cfg = compose(["+sweep=bench/tab6", "profile=smoke", "+cell=focus_only", "data.scene=deep"])
     assert cfg.hydra.runtime.choices.profile == "smoke" and cfg.train.steps == 12 and cfg.data.holdout == 4
     assert (cfg.method.name, cfg.lens.learn_aperture, cfg.lens.learn_focus) == ("dof", False, True)
+
+
+def test_table6_rows_freeze_at_the_released_constant_and_the_estimate_is_an_override():
+    """Table 6's single rows freeze the other parameter at the paper's initial value (the released
+    constant); lens.fixed_at=estimate is the other meaning; "both" and the lens rows alone keep the
+    default (nothing frozen / the estimate), so Table 6's "both" cells stay Table 2's and 3's."""
+    for cell in ("aperture_only", "focus_only"):
+        assert compose(["+sweep=bench/tab6", f"+cell={cell}", "data.scene=deep"]).lens.fixed_at == "released"
+        assert compose(["+sweep=paper/tab6", "experiment=paper/ablation_room", f"+cell={cell}"]).lens.fixed_at == "released"
+        assert compose([f"+cell={cell}", "lens.fixed_at=estimate"]).lens.fixed_at == "estimate"
+    assert compose(["lens=focus_only"]).lens.fixed_at == "estimate"
+    assert config_hash(compose(["experiment=bench/dof", "+cell=both", "data.scene=deep"])) == config_hash(
+        compose(["experiment=bench/dof", "method=dof", "data.scene=deep"]))
 
 
 def _cells(suite: str, table: int, extra=()):

@@ -36,12 +36,12 @@ BIN = Path(sys.executable).parent
 #: Config hashes of compositions that cover every group, first computed on the tree before the schemas
 #: existed (untyped YAML, commit de2bf57): the schemas must not change what a run's identity is. A
 #: deliberate change of a key or a default changes them: recompute them then (last: the
-#: built-in tables' experiments on the grid backbone; lens.init_known_sharp).
+X
 PINNED_HASHES = [
     (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "c4c97aa20fc81934"),
-    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "3e6e639e45083f38"),
+    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "1f388f5998569d38"),
     (["backbone=dsnerf", "method=nerf", "lens=focus_only", "profile=smoke"], "5efe02197935f529"),
-    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "0ea41bc016efed8b"),
+    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "e3eee70c09581039"),
     (["data=triplet", "data.root=/x", "data.scene=y"], "55731f29f7b725ff"),
     (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "21603597330e942c"),
     (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "185b0c76d69bb1dc"),

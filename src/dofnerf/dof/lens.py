@@ -25,7 +25,8 @@ A frozen parameter (``learn_aperture=False`` / ``learn_focus=False``, the Table 
 excluded from the optimiser and unchanged by training. It is fixed at the data-driven estimate of the
 start of the joint phase (``lens.fixed_at=estimate``, the default) or at the released code's constant
 (``lens.fixed_at=released``: raw 0.5 in its legacy units, converted to physical units by
-:func:`legacy_lens_to_physical`).
+:func:`legacy_lens_to_physical`; Table 6's rows ``cell/aperture_only`` / ``cell/focus_only`` set it, the
+paper's initial value).
 
 Lens groups: images taken with the same aperture share one K (``group_of_image``); each image keeps its
 own focus (see :mod:`dofnerf.dof.estimate`).

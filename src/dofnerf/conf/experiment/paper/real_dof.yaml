@@ -13,9 +13,10 @@
 # Method: dofnerf's DoF-NeRF (method=dof, the root config's default: lens groups, data-driven lens
 #   estimate, log-parametrised K). method=dof_paper runs the released trainer's choices instead (relu,
 #   constant raw 0.5, legacy units, every joint step on a patch); the sweeps can run both side by side.
-# Lens: "not learnable" (Table 6) means fixed at the data-driven estimate of the joint phase's start
-#   (lens.fixed_at=estimate); lens.fixed_at=released fixes it at the released constant (raw 0.5,
-#   converted into physical units, dof/lens.py: legacy_lens_to_physical).
+# Lens: "not learnable" (Table 6's cells) means fixed at the released constant, the paper's initial
+#   value (lens.fixed_at=released: raw 0.5, converted into physical units, dof/lens.py:
+#   legacy_lens_to_physical); lens.fixed_at=estimate fixes it at the data-driven estimate of the joint
+#   phase's start.
 defaults:
   - override /data: triplet
   - override /profile: paper
