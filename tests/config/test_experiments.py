@@ -180,3 +180,19 @@ def test_sweep_dirs_are_readable_and_deterministic():
     from dofnerf.config import config_hash
 
     assert a.hydra.sweep.subdir == b.hydra.sweep.subdir == f"triplet-camera/dof-nerf-aperture_only-paper-s0-h{config_hash(a)[:8]}"
+
+
+def test_grid_bench_profile_takes_grid_cpus_joint_phase_at_equal_rays_per_step():
+    """The built-in tables' grid (profile=bench) trains its joint phase as grid_cpu.yaml does (3x rate,
+    parameter averages) on bench's schedule, with as many rays in a joint step as in a pretrain step (the
+    cost table compares like with like); the MLP backbones keep profile cpu's lowered joint rate."""
+    bench = compose(["experiment=bench/dof"])
+    cpu = compose(["backbone=grid", "profile=cpu"])
+    assert bench.hydra.runtime.choices.backbone == "grid" and bench.train.steps == 1500
+    assert bench.train.joint_lr == cpu.train.joint_lr == 1.5e-2 and bench.train.joint_warmup_steps == 0
+    assert bench.train.ema_decay == cpu.train.ema_decay == 0.98
+    assert bench.train.batch_rays == bench.train.patch_size ** 2
+    ds = compose(["experiment=bench/dof_dsnerf"])
+    assert (ds.train.joint_lr, ds.train.ema_decay) == (bench.train.joint_lr, bench.train.ema_decay)
+    mlp = compose(["experiment=bench/dof", "backbone=nerf"])
+    assert mlp.train.joint_lr == 5.0e-4 and mlp.train.joint_warmup_steps == 200

@@ -35,8 +35,8 @@ BIN = Path(sys.executable).parent
 
 #: Config hashes of compositions that cover every group, first computed on the tree before the schemas
 #: existed (untyped YAML, commit de2bf57): the schemas must not change what a run's identity is. A
-#: deliberate change of a key or a default changes them: recompute them then (last: the
-X
+#: deliberate change of a key or a default changes them: recompute them then (last: the grid
+#: backbone's bench profile with grid_cpu's joint rate and parameter averages).
 PINNED_HASHES = [
     (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "c4c97aa20fc81934"),
     (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "1f388f5998569d38"),

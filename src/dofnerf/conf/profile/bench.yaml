@@ -1,7 +1,7 @@
 # @package _global_
 # The built-in benchmark tables (conf/sweep/bench, `make tables`): profile cpu at half length. The
 # tables run the grid backbone (experiment/bench/dof.yaml): the five tables (20 distinct cells) took
-# 23 min on 2 CPU cores from an empty scene cache (docs/benchmarks.md, "make tables"). The MLP
+# 23-27 min on 2 CPU cores from an empty scene cache (docs/benchmarks.md, "make tables"). The MLP
 # backbones keep their cpu sizes (backbone_profile/nerf_bench.yaml includes nerf_cpu.yaml); the grid
 # keeps its default sizes with this schedule (backbone_profile/grid_bench.yaml).
 defaults:
