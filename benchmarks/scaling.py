@@ -33,6 +33,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import statistics
 import subprocess
 import sys
 import time
@@ -127,12 +128,6 @@ def row_from_metrics(metrics: dict, *, backbone: str, method: str, width: int, h
     )
 
 
-def _median(values: list[float]) -> float:
-    v = sorted(values)
-    mid = len(v) // 2
-    return v[mid] if len(v) % 2 else 0.5 * (v[mid - 1] + v[mid])
-
-
 def _cell_key(row: dict) -> tuple:
     return (row["backbone"], row["method"], row["width"], row["height"], row["views"], row["series"])
 
@@ -149,7 +144,7 @@ def median_rows(rows: list[dict]) -> list[dict]:
         row = {k: v for k, v in members[0].items() if k not in ("repeat", "run_dir")}
         for key in (*COSTS, "psnr", "train_seconds"):
             values = [m[key] for m in members if m.get(key) is not None]
-            row[key] = _median(values) if values else None
+            row[key] = statistics.median(values) if values else None
         row["repeats"] = len(members)
         out.append(row)
     return out
@@ -179,7 +174,7 @@ def repeat_spread(rows: list[dict]) -> dict:
         spread = {}
         for cost in STEP_COSTS:
             values = [m[cost] for m in members if m.get(cost)]
-            spread[cost] = (max(values) - min(values)) / _median(values) if len(values) >= 2 else None
+            spread[cost] = (max(values) - min(values)) / statistics.median(values) if len(values) >= 2 else None
         out[f"{backbone}/{method} {w}x{h} {views}"] = spread
     return out
 
