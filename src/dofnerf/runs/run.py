@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import time
 from pathlib import Path
-from typing import Optional
+from typing import Optional, Sequence
 
 import lightning as L
 import torch
@@ -42,11 +42,13 @@ from dofnerf.train.module import DofNerfModule
 from dofnerf.train.timing import timing_report
 
 
-def train_run(cfg: DictConfig, run_dir: Optional[Path] = None) -> dict:
+def train_run(cfg: DictConfig, run_dir: Optional[Path] = None, *,
+              extra_callbacks: Sequence[L.Callback] = ()) -> dict:
     """Train (or resume), evaluate and write metrics.json; return its content (a finished run's
     metrics, or ``{"status": "stopped", "steps": N}`` after ``train.stop_at_step``).
 
-    ``run_dir``: the run folder (default: Hydra's output folder, see :func:`resolve_run_dir`)."""
+    ``run_dir``: the run folder (default: Hydra's output folder, see :func:`resolve_run_dir`).
+    ``extra_callbacks``: added to the trainer's (an interleaved benchmark: :mod:`dofnerf.train.interleave`)."""
     validate_train_config(cfg)
     set_threads(cfg.threads)
     quiet_lightning()
@@ -91,7 +93,7 @@ def train_run(cfg: DictConfig, run_dir: Optional[Path] = None) -> dict:
         check_checkpoint(ckpt_path, identity)
         print(f"resuming from {ckpt_path}")
     curve = curve_callback(cfg, run_dir)
-    trainer = build_trainer(cfg, run_dir, curve)
+    trainer = build_trainer(cfg, run_dir, curve, extra_callbacks)
     trainer.fit(module, datamodule=datamodule, ckpt_path=ckpt_path)
     if module.global_step < int(train.steps):
         if train.stop_at_step is not None:

@@ -46,9 +46,17 @@ def preview_strip(prediction: torch.Tensor, target: torch.Tensor, disparity: tor
     )
 
 
+def untimed_seconds(pl_module) -> float:
+    """Seconds of the module's work so far that are not training: the scatter cost probe's paired
+    timings (``probe_seconds``, a measurement) and the waits for the turn when runs are interleaved
+    (``paused_seconds``, :mod:`dofnerf.train.interleave`)."""
+    return float(getattr(pl_module, "probe_seconds", 0.0)) + float(getattr(pl_module, "paused_seconds", 0.0))
+
+
 class CurveCallback(L.Callback):
     """Every ``every`` steps: PSNR of a fixed subset of test views (all-in-focus) against the training
-    wall-clock time (evaluation time excluded), and a preview PNG.
+    wall-clock time, and a preview PNG. Left out of the training time: the evaluations, the scatter cost
+    probe (measurement) and the waits of an interleaved benchmark (:func:`untimed_seconds`).
 
     The curve is kept in ``self.points`` (list of dicts step / wall_seconds / psnr) and saved in
     checkpoints, so a resumed run continues it.
@@ -64,19 +72,18 @@ class CurveCallback(L.Callback):
         self.points: list[dict] = []
         self.train_seconds = 0.0
         self._last: Optional[float] = None
-        self._probe_seen = 0.0
+        self._untimed_seen = 0.0
 
     def on_train_start(self, trainer, pl_module) -> None:
         self._last = time.perf_counter()
-        self._probe_seen = float(getattr(pl_module, "probe_seconds", 0.0))
+        self._untimed_seen = untimed_seconds(pl_module)
 
     def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
         now = time.perf_counter()
-        # the scatter cost probe is measurement, not training: its seconds stay out of the training time
-        probe = float(getattr(pl_module, "probe_seconds", 0.0))
+        untimed = untimed_seconds(pl_module)
         if self._last is not None:
-            self.train_seconds += max(0.0, now - self._last - (probe - self._probe_seen))
-        self._probe_seen = probe
+            self.train_seconds += max(0.0, now - self._last - (untimed - self._untimed_seen))
+        self._untimed_seen = untimed
         step = int(trainer.global_step)
         if self.num_views > 0 and (step % self.every == 0 or step == trainer.max_steps):
             self.evaluate(trainer, pl_module, step)

@@ -7,6 +7,7 @@ import logging
 import sys
 import warnings
 from pathlib import Path
+from typing import Sequence
 
 import lightning as L
 from lightning.pytorch.callbacks import ModelCheckpoint
@@ -70,10 +71,12 @@ def build_loggers(cfg: DictConfig, run_dir: Path) -> list:
     return loggers
 
 
-def build_trainer(cfg: DictConfig, run_dir: Path, curve: CurveCallback) -> L.Trainer:
+def build_trainer(cfg: DictConfig, run_dir: Path, curve: CurveCallback,
+                  extra_callbacks: Sequence[L.Callback] = ()) -> L.Trainer:
     """A Trainer for ``train.steps`` steps into ``run_dir``: checkpoints every ``checkpoint.every_steps``
     (atomic, ``last.ckpt`` kept), CSV and TensorBoard logs, the curve, and a progress bar on a terminal
-    or plain progress lines otherwise; ``trainer.*`` are Lightning's own arguments."""
+    or plain progress lines otherwise; ``trainer.*`` are Lightning's own arguments. ``extra_callbacks``
+    run after dofnerf's own (an interleaved benchmark's turn passing: train/interleave.py)."""
     train = cfg.train
     checkpoint = ModelCheckpoint(
         dirpath=str(run_dir / "checkpoints"),
@@ -87,7 +90,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path, curve: CurveCallback) -> L.Tra
     )
     trainer_kwargs = OmegaConf.to_container(cfg.trainer, resolve=True)
     enable_bar = bool(trainer_kwargs.pop("enable_progress_bar", True))
-    callbacks = [curve, checkpoint]
+    callbacks: list[L.Callback] = [curve, checkpoint]
     if train.stop_at_step is not None:
         callbacks.append(StopAtStep(int(train.stop_at_step)))
     if enable_bar and sys.stdout.isatty():
@@ -95,6 +98,7 @@ def build_trainer(cfg: DictConfig, run_dir: Path, curve: CurveCallback) -> L.Tra
     elif enable_bar:  # a log file or a pipe: plain lines, not a carriage-return bar
         callbacks.append(PlainProgressLog(int(train.steps)))
         enable_bar = False
+    callbacks.extend(extra_callbacks)
     return L.Trainer(
         max_steps=int(train.steps),
         default_root_dir=str(run_dir),

@@ -102,6 +102,9 @@ class DofNerfModule(L.LightningModule):
         # the curve callback leaves it out of the training time); saved in checkpoints
         self.lens_search_seconds: Optional[float] = None
         self.probe_seconds = 0.0
+        # seconds this launch waited for its turn in an interleaved benchmark (train/interleave.py): not
+        # training time either, and not saved (a resumed launch waits anew)
+        self.paused_seconds = 0.0
         self._probe_inputs = None
         self._probe_at = probe_steps(cfg.train.steps, cfg.train.pretrain_steps)
         self._probe_repeats = probe_repeats(cfg.train.steps, cfg.train.pretrain_steps)
