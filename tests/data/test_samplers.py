@@ -96,14 +96,35 @@ def test_ray_table_gives_the_rays_built_per_batch(monkeypatch):
 
     scene = _scene(n=9)
     tabled = RaySampler(scene, 512, seed=0)
-    assert tabled.ray_table is not None and len(tabled.ray_table) == scene.train_ids.numel() * H * W
+    assert tabled.ray_table.table is not None and len(tabled.ray_table.table) == scene.train_ids.numel() * H * W
     monkeypatch.setattr(samplers, "RAY_TABLE_MAX_RAYS", 0)
     built = RaySampler(scene, 512, seed=0)
-    assert built.ray_table is None
+    assert built.ray_table.table is None
     for step, pool in ((3, None), (4, torch.tensor([2, 5])), (5, scene.test_ids[:1])):
         a, b = tabled.sample(step, image_ids=pool), built.sample(step, image_ids=pool)
         assert torch.equal(a["pixel"], b["pixel"]) and torch.equal(a["image_index"], b["image_index"])
         _assert_rays_equal(a["rays"], b["rays"])
+
+
+def test_patch_sampler_gathers_its_patch_from_the_shared_ray_table(monkeypatch):
+    """A patch's rays gathered from the ray table (shared with the ray sampler, as the data module does)
+    are the rays built for the patch's pixels, row-major, for every patch of a joint phase's first steps."""
+    import dofnerf.data.samplers as samplers
+
+    scene = _scene(n=9)
+    table = samplers.RayTable(scene)
+    tabled = PatchSampler(scene, patch_size=8, anchor_stride=4, seed=0, ray_table=table)
+    assert RaySampler(scene, 64, seed=0, ray_table=table).ray_table is tabled.ray_table
+    monkeypatch.setattr(samplers, "RAY_TABLE_MAX_RAYS", 0)
+    built = PatchSampler(scene, patch_size=8, anchor_stride=4, seed=0)
+    assert built.ray_table.table is None
+    for step in range(12):
+        a, b = tabled.sample(step), built.sample(step)
+        assert a["image_index"] == b["image_index"] and a["anchor"] == b["anchor"]
+        _assert_rays_equal(a["rays"], b["rays"])
+        y0, x0 = a["anchor"]
+        full = image_rays(scene, a["image_index"])
+        _assert_rays_equal(a["rays"][9:10], full[(y0 + 1) * W + x0 + 1 : (y0 + 1) * W + x0 + 2])
 
 
 def test_ray_sampler_uniform_over_training_pixels():

@@ -14,7 +14,7 @@ import lightning as L
 from torch.utils.data import DataLoader, IterableDataset
 
 from dofnerf.data.llff import load_scene
-from dofnerf.data.samplers import PatchSampler, RaySampler, SparseDepthSampler
+from dofnerf.data.samplers import PatchSampler, RaySampler, RayTable, SparseDepthSampler
 from dofnerf.data.scene import SceneData
 
 
@@ -89,8 +89,10 @@ class DofDataModule(L.LightningDataModule):
             self._scene = load_scene(self.root, **self.loader_kwargs)
         if self.ray_sampler is None:
             scene = self._scene
-            self.ray_sampler = RaySampler(scene, self.batch_rays, self.seed)
-            self.patch_sampler = PatchSampler(scene, self.patch_size, self.anchor_stride, self.anchor_mode, self.seed)
+            table = RayTable(scene)  # every training ray, shared by both samplers
+            self.ray_sampler = RaySampler(scene, self.batch_rays, self.seed, ray_table=table)
+            self.patch_sampler = PatchSampler(scene, self.patch_size, self.anchor_stride, self.anchor_mode, self.seed,
+                                              ray_table=table)
             self.sparse_sampler = (
                 SparseDepthSampler(scene, self.sparse_batch_rays, self.seed) if scene.sparse_points else None
             )

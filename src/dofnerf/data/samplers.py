@@ -35,10 +35,10 @@ EPOCH_SEED_OFFSET = 0x5EED_0000_0000
 """Added to the epoch's generator seed so patch permutations never share a seed with a step's draw."""
 
 RAY_TABLE_MAX_RAYS = 2**21
-""":class:`RaySampler` precomputes every training pixel's ray when there are at most this many (about
-100 MB of float32 at 2**21): a step then gathers its batch from the table instead of building rays
-(about 40 small tensor ops per batch, 2-3% of a grid backbone CPU step). Larger scenes build each batch's
-rays as it is drawn."""
+""":class:`RayTable` precomputes every training pixel's ray when there are at most this many (about
+100 MB of float32 at 2**21): a step then gathers its batch (random rays or a patch) from the table
+instead of building rays (about 40 small tensor ops per batch, 2-3% of a grid backbone CPU step).
+Larger scenes build each batch's rays as it is drawn."""
 
 SPARSE_MIN_DEPTH = 1e-6
 """Points with camera depth below this (working units) are behind or on the camera and are dropped
@@ -65,13 +65,41 @@ def _check_positive_int(name: str, value: object) -> int:
     return value
 
 
+class RayTable:
+    """Every training pixel's ray, precomputed when the scene has at most :data:`RAY_TABLE_MAX_RAYS`
+    of them, so that the samplers gather a batch instead of building its rays; larger scenes build each
+    batch's rays as it is drawn (the same rays either way: tested against :func:`scene_rays`).
+
+    One table serves both samplers of a run (:class:`dofnerf.data.datamodule.DofDataModule`).
+    """
+
+    def __init__(self, scene: SceneData) -> None:
+        self.scene = scene
+        train_ids = scene.train_ids.to(torch.int64)
+        self.table: Optional[Rays] = None
+        # rows slot * H * W + y * W + x, slot = position in train_ids
+        if train_ids.numel() * scene.height * scene.width <= RAY_TABLE_MAX_RAYS:
+            self.table = Rays.cat([image_rays(scene, int(i)) for i in train_ids])
+            self.slot_of_image = torch.full((int(scene.images.shape[0]),), -1, dtype=torch.int64)
+            self.slot_of_image[train_ids] = torch.arange(train_ids.numel())
+
+    def rays(self, image_ids: Tensor, pixels: Tensor) -> Rays:
+        """Rays of images ``image_ids`` (N,) at pixels (N, 2) (x, y)."""
+        if self.table is not None:
+            slots = self.slot_of_image[image_ids]
+            if bool((slots >= 0).all()):
+                return self.table[(slots * self.scene.height + pixels[:, 1]) * self.scene.width + pixels[:, 0]]
+        return scene_rays(self.scene, image_ids, pixels)
+
+
 class RaySampler:
     """Stage 1: ``batch_size`` rays drawn uniformly over all training pixels.
 
     ``sample(step)`` -> dict(rays=Rays (N), rgb=(N, 3), image_index=(N,) int64, pixel=(N, 2) int64 (x, y)).
+    ``ray_table``: the scene's :class:`RayTable` (shared with the patch sampler); None builds one.
     """
 
-    def __init__(self, scene: SceneData, batch_size: int, seed: int = 0):
+    def __init__(self, scene: SceneData, batch_size: int, seed: int = 0, *, ray_table: Optional[RayTable] = None):
         self.scene = scene
         self.batch_size = _check_positive_int("batch_size", batch_size)
         self.seed = int(seed)
@@ -79,21 +107,7 @@ class RaySampler:
         if self.train_ids.numel() == 0:
             raise ConfigError("RaySampler: the scene has no training views")
         self.pixels_per_image = scene.height * scene.width
-        # the ray table (RAY_TABLE_MAX_RAYS): rows slot * H * W + y * W + x, slot = position in train_ids
-        self.ray_table: Optional[Rays] = None
-        if self.train_ids.numel() * self.pixels_per_image <= RAY_TABLE_MAX_RAYS:
-            self.ray_table = Rays.cat([image_rays(scene, int(i)) for i in self.train_ids])
-            self.slot_of_image = torch.full((int(scene.images.shape[0]),), -1, dtype=torch.int64)
-            self.slot_of_image[self.train_ids] = torch.arange(self.train_ids.numel())
-
-    def _rays(self, image_ids: Tensor, pixels: Tensor) -> Rays:
-        """Rays of images ``image_ids`` (N,) at pixels (N, 2) (x, y): gathered from the table when it
-        holds them all (the same rays as :func:`scene_rays`, tested), else built."""
-        if self.ray_table is not None:
-            slots = self.slot_of_image[image_ids]
-            if bool((slots >= 0).all()):
-                return self.ray_table[(slots * self.scene.height + pixels[:, 1]) * self.scene.width + pixels[:, 0]]
-        return scene_rays(self.scene, image_ids, pixels)
+        self.ray_table = ray_table if ray_table is not None else RayTable(scene)
 
     def sample(self, step: int, image_ids: Optional[Tensor] = None) -> dict:
         """The batch of ``step``; ``image_ids`` (K,) restricts the draw to those training images (the
@@ -109,7 +123,7 @@ class RaySampler:
         pixels = torch.stack([within % self.scene.width, within // self.scene.width], dim=-1)
         rgb = self.scene.images[image_ids, pixels[:, 1], pixels[:, 0]]
         return {
-            "rays": self._rays(image_ids, pixels),
+            "rays": self.ray_table.rays(image_ids, pixels),
             "rgb": rgb,
             "image_index": image_ids,
             "pixel": pixels,
@@ -137,6 +151,7 @@ class PatchSampler:
 
     ``sample(joint_step)`` -> dict(rays=Rays (P * P, row-major), rgb=(P, P, 3), image_index=int,
     anchor=(y0, x0) top-left pixel). ``joint_step`` counts from 0 at the start of stage 2.
+    ``ray_table``: the scene's :class:`RayTable` (shared with the ray sampler); None builds one.
     """
 
     def __init__(
@@ -146,8 +161,11 @@ class PatchSampler:
         anchor_stride: int = 16,
         anchor_mode: str = "topleft",
         seed: int = 0,
+        *,
+        ray_table: Optional[RayTable] = None,
     ):
         self.scene = scene
+        self.ray_table = ray_table if ray_table is not None else RayTable(scene)
         self.patch_size = _check_positive_int("patch_size", patch_size)
         self.anchor_stride = _check_positive_int("anchor_stride", anchor_stride)
         if patch_size > scene.height or patch_size > scene.width:
@@ -194,7 +212,7 @@ class PatchSampler:
         pixels = self._offsets + torch.tensor([x0, y0])
         ids = torch.full((p * p,), image_index, dtype=torch.int64)
         return {
-            "rays": scene_rays(self.scene, ids, pixels),
+            "rays": self.ray_table.rays(ids, pixels),
             "rgb": self.scene.images[image_index, y0 : y0 + p, x0 : x0 + p],
             "image_index": image_index,
             "anchor": (y0, x0),
