@@ -209,15 +209,15 @@ def test_radius_at_and_next_to_integer(n, dtype):
 
 def test_radius_larger_than_image(monkeypatch):
     seen = []
-    real = scatter_mod._offset_plan
-    monkeypatch.setattr(scatter_mod, "_offset_plan", lambda *a: seen.append(a[:2]) or real(*a))
+    real = scatter_mod._plan_constants
+    monkeypatch.setattr(scatter_mod, "_plan_constants", lambda *a: seen.append(a[:2]) or real(*a))
     rad, _ = _inputs(6, 1, 5, 6, 3, max_r=1.0, low=0.1)
     S = torch.full((1, 5, 6), 50.3, dtype=F64)
     S[0, 0, 0] = -120.0
     a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
     y = scatter_defocus(a, b, gamma=2)
     y.sum().backward()
-    assert seen == [(4, 5)]  # offsets clipped to the image, not 121
+    assert seen == [(4, 5), (4, 5)]  # forward and backward: offsets clipped to the image, not 121
     assert torch.isfinite(a.grad).all() and torch.isfinite(b.grad).all()
     torch.testing.assert_close(y.detach(), scatter_defocus_reference(rad, S, gamma=2), rtol=0, atol=1e-10)
 
@@ -243,8 +243,8 @@ def test_reach_follows_the_data(monkeypatch):
     assert scatter_reach(torch.tensor([[[3.0]]])) == 4
     assert scatter_reach(torch.tensor([[[3.0 - 1e-6]]], dtype=F64)) == 3
     seen = []
-    real = scatter_mod._offset_plan
-    monkeypatch.setattr(scatter_mod, "_offset_plan", lambda *a: seen.append(real(*a)) or seen[-1])
+    real = scatter_mod._plan_constants
+    monkeypatch.setattr(scatter_mod, "_plan_constants", lambda *a: seen.append(real(*a)[0]) or real(*a))
     rad = torch.rand(1, 16, 16, 3)
     scatter_defocus(rad, torch.zeros(1, 16, 16), gamma=2)
     scatter_defocus(rad, torch.full((1, 16, 16), 0.5).index_put_((torch.tensor([0]),) * 3, torch.tensor(-2.5)), gamma=2)
@@ -334,3 +334,19 @@ def test_bad_options_name_the_argument(kwargs, name, fn):
     rad, S = _ok()
     with pytest.raises(ValueError, match=name):
         fn(rad, S, **kwargs)
+
+
+def test_plan_constants_are_built_once_per_reach_and_left_unchanged():
+    """_plan_constants: a second call with the same reach, aperture, dtype and device returns the same
+    (cached) tensors, and a scatter forward + backward leaves them as they were (they are only read)."""
+    scatter_mod._plan_constants.cache_clear()
+    first = scatter_mod._plan_constants(3, 3, None, 0.0, torch.float32, torch.device("cpu"))
+    copies = [t.clone() for t in first[1:4]]
+    rad = torch.rand(2, 9, 9, 3, requires_grad=True)
+    S = torch.full((2, 9, 9), 2.4, requires_grad=True)
+    scatter_defocus(rad, S, gamma=2).sum().backward()
+    again = scatter_mod._plan_constants(3, 3, None, 0.0, torch.float32, torch.device("cpu"))
+    assert all(a is b for a, b in zip(first, again))
+    assert scatter_mod._plan_constants.cache_info().hits >= 2  # the forward and the backward reused them
+    for before, after in zip(copies, again[1:4]):
+        assert torch.equal(before, after)

@@ -121,7 +121,9 @@ def zero_radius_leak() -> float:
 # argument checks
 
 
-def _check_inputs(radiance, defocus, gamma, blades, rotation) -> None:
+def _check_inputs(radiance, defocus, gamma, blades, rotation) -> float:
+    """ValueError naming the argument for a wrong type, shape, dtype, device, value or setting; else
+    the largest |defocus| (pixels), which sets the call's reach."""
     if not isinstance(radiance, Tensor):
         raise ValueError(f"radiance must be a torch.Tensor, got {type(radiance).__name__}")
     if not isinstance(defocus, Tensor):
@@ -148,14 +150,19 @@ def _check_inputs(radiance, defocus, gamma, blades, rotation) -> None:
         raise ValueError(f"blades must be None or an integer >= 3, got {blades!r}")
     if isinstance(rotation, bool) or not isinstance(rotation, numbers.Real) or not math.isfinite(rotation):
         raise ValueError(f"rotation must be a finite real number (radians), got {rotation!r}")
-    if not bool(torch.isfinite(defocus).all()):
+    # one reduction per tensor (about 20 us instead of 0.3 ms for four passes on a lens-search batch):
+    # NaN propagates through amax / aminmax, and an inf shows as an infinite extreme
+    max_radius = float(defocus.detach().abs().amax())
+    if not math.isfinite(max_radius):
         raise ValueError("defocus contains NaN or inf")
-    if bool((defocus.abs() > MAX_DEFOCUS_RADIUS).any()):
+    if max_radius > MAX_DEFOCUS_RADIUS:
         raise ValueError(f"defocus has |radius| > MAX_DEFOCUS_RADIUS = {MAX_DEFOCUS_RADIUS:g} pixels")
-    if not bool(torch.isfinite(radiance).all()):
+    low, high = (float(v) for v in torch.aminmax(radiance.detach()))
+    if not (math.isfinite(low) and math.isfinite(high)):
         raise ValueError("radiance contains NaN or inf")
-    if bool((radiance < 0).any()):
+    if low < 0:
         raise ValueError("radiance must be >= 0 (C^gamma of a negative value is undefined)")
+    return max_radius
 
 
 def scatter_reach(defocus: Tensor) -> int:
@@ -286,6 +293,17 @@ def _plan_tensors(plan, reach_x: int, like: Tensor):
     return k, l, lower, view_index
 
 
+@functools.lru_cache(maxsize=256)
+def _plan_constants(reach_y: int, reach_x: int, blades: int | None, rotation: float, dtype: torch.dtype,
+                    device: torch.device):
+    """The offset plan of a reach and aperture with its per-class tensors (:func:`_plan_tensors`) on
+    ``device``: built once per (reach, aperture, dtype, device), since every training step's scatter
+    asks for the same few (about 0.2 ms of small-tensor construction a call otherwise). The tensors
+    are only read."""
+    plan = _offset_plan(reach_y, reach_x, blades, rotation)
+    return (plan, *_plan_tensors(plan, reach_x, torch.empty(0, dtype=dtype, device=device)))
+
+
 def _chunks(n_classes: int, per_class: int):
     step = max(1, CHUNK_ELEMENTS // max(1, per_class))
     return [(a, min(n_classes, a + step)) for a in range(0, n_classes, step)]
@@ -302,11 +320,13 @@ class _ScatterAccumulate(torch.autograd.Function):
     """
 
     @staticmethod
-    def forward(ctx, linear: Tensor, r: Tensor, plan, reach_y: int, reach_x: int):
+    def forward(ctx, linear: Tensor, r: Tensor, aperture: tuple, reach_y: int, reach_x: int):
         B, H, W, C = linear.shape
         C1 = C + 1
-        k, l, lower, view_index = _plan_tensors(plan, reach_x, linear)
+        plan, k, l, lower, view_index = _plan_constants(reach_y, reach_x, *aperture, linear.dtype, linear.device)
         inv = 1.0 / (r * r + RADIUS_SQ_OFFSET)
+        # [C, 1] per source: one multiplication by a class's weights gives both sums' terms
+        lin1 = torch.cat([linear, torch.ones_like(r).unsqueeze(-1)], dim=-1)
         acc_p = torch.zeros((B, H + 2 * reach_y, W + 2 * reach_x, C1), dtype=linear.dtype, device=linear.device)
         targets = _offset_views(acc_p, H, W)
         chunks = _chunks(len(plan), B * H * W * C1)
@@ -316,9 +336,7 @@ class _ScatterAccumulate(torch.autograd.Function):
             w, dw = _class_weights(r, inv, k[a:b], l[a:b], lower[a:b], with_grad=keep and ctx.needs_input_grad[1])
             if keep:
                 kept = (w, dw)
-            src = torch.empty((b - a, B, H, W, C1), dtype=linear.dtype, device=linear.device)
-            torch.mul(linear, w.unsqueeze(-1), out=src[..., :C])
-            src[..., C] = w
+            src = torch.mul(lin1, w.unsqueeze(-1))  # (classes, B, H, W, C1)
             src_views = src.unbind(0)
             dst, srcs = [], []
             for c in range(a, b):
@@ -327,21 +345,22 @@ class _ScatterAccumulate(torch.autograd.Function):
                     srcs.append(src_views[c - a])
             _add_pairs(dst, srcs)
             del src, src_views, dst, srcs
+        del lin1
         ctx.save_for_backward(linear, r)
         ctx.kept = kept
-        ctx.plan = (plan, reach_y, reach_x)
+        ctx.plan = (aperture, reach_y, reach_x)
         return acc_p[:, reach_y : reach_y + H, reach_x : reach_x + W].contiguous()
 
     @staticmethod
     @torch.autograd.function.once_differentiable
     def backward(ctx, grad_acc: Tensor):
         linear, r = ctx.saved_tensors
-        plan, reach_y, reach_x = ctx.plan
+        aperture, reach_y, reach_x = ctx.plan
         kept, ctx.kept = ctx.kept, None
         B, H, W, C = linear.shape
         C1 = C + 1
         need_lin, need_r = ctx.needs_input_grad[0], ctx.needs_input_grad[1]
-        k, l, lower, view_index = _plan_tensors(plan, reach_x, linear)
+        plan, k, l, lower, view_index = _plan_constants(reach_y, reach_x, *aperture, linear.dtype, linear.device)
         inv = 1.0 / (r * r + RADIUS_SQ_OFFSET) if kept is None else None
         g_p = torch.zeros((B, H + 2 * reach_y, W + 2 * reach_x, C1), dtype=linear.dtype, device=linear.device)
         g_p[:, reach_y : reach_y + H, reach_x : reach_x + W] = grad_acc
@@ -390,11 +409,13 @@ def _from_linear(num: Tensor, den: Tensor, gamma: float) -> Tensor:
     return x.clamp_min(_root_floor(gamma, x.dtype)) ** (1.0 / gamma)
 
 
-def _plan_for(defocus: Tensor, blades, rotation):
+def _plan_for(defocus: Tensor, max_radius: float, blades, rotation):
+    """(aperture key (blades, rotation), reach_y, reach_x) of a call whose largest |defocus| is
+    ``max_radius``: the reach of :func:`scatter_reach`, clipped to the image."""
     _, H, W = defocus.shape
-    reach = scatter_reach(defocus)
+    reach = int(math.floor(max_radius)) + 1
     ry, rx = min(reach, H - 1), min(reach, W - 1)
-    return _offset_plan(ry, rx, None if blades is None else int(blades), float(rotation)), ry, rx
+    return (None if blades is None else int(blades), float(rotation)), ry, rx
 
 
 def scatter_defocus(
@@ -434,11 +455,11 @@ def scatter_defocus(
         >>> bool(torch.allclose(out[0, :, 2, 0], out[0, 2, :, 0]))  # round aperture: symmetric
         True
     """
-    _check_inputs(radiance, defocus, gamma, blades, rotation)
+    max_radius = _check_inputs(radiance, defocus, gamma, blades, rotation)
     gamma = float(gamma)
-    plan, reach_y, reach_x = _plan_for(defocus, blades, rotation)
+    aperture, reach_y, reach_x = _plan_for(defocus, max_radius, blades, rotation)
     linear = _to_linear(radiance, gamma)
-    acc = _ScatterAccumulate.apply(linear, defocus.abs(), plan, reach_y, reach_x)
+    acc = _ScatterAccumulate.apply(linear, defocus.abs(), aperture, reach_y, reach_x)
     C = radiance.shape[-1]
     return _from_linear(acc[..., :C], acc[..., C:], gamma)
 
