@@ -17,8 +17,6 @@ rotation: its ratio to the first is what the measurement cannot tell from 1 (the
 
 The step columns compare the phases within the same window of the interleaved run: DoF-NeRF's
 pretraining steps with NeRF's steps before the switch, its joint steps with NeRF's steps after it.
-Run as ``python -m benchmarks.method_cost`` the benchmark sets ``OMP_WAIT_POLICY=PASSIVE`` for itself
-(see the entry point below).
 
 Written: ``<out>/method_cost.json`` and ``<out>/method_cost.md``; the runs stay in ``<out>/runs``.
 """
@@ -56,7 +54,7 @@ CONTROL = "nerf_again"
 
 def run_config(experiment: str, scene: str, method: str, backbone: str, profile: Optional[str],
                extra: list[str], out: Path) -> DictConfig:
-    """The composed config of one run, resolved (the runs train in threads, so nothing may read
+    """The composed config of one run, resolved (the runs train as coroutines, so nothing may read
     Hydra's global state later), at equal rays per step."""
     overrides = [f"experiment={experiment}", f"data.scene={scene}", f"method={method}", f"backbone={backbone}",
                  f"output_root={out}", "force=true", "reuse_from=null"]
@@ -164,7 +162,7 @@ def markdown(result: dict) -> str:
     """The Markdown report of :func:`main`'s result."""
     control = any("control_ratio" in r for r in result["rows"])
     lines = [f"`{result['command']}`, {result['date']}, commit {result['commit'] or 'unknown'}, {result['device']}, "
-             f"{result['threads']} threads, OMP_WAIT_POLICY={result.get('omp_wait_policy') or 'unset'}; experiment={result['experiment']}, backbone={result['backbone']}, "
+             f"{result['threads']} threads; experiment={result['experiment']}, backbone={result['backbone']}, "
              f"profile={result['profile']}, rays per step {result['batch_rays']} in both methods; steps of the "
              f"runs interleaved in one process; wall {result['wall_seconds']:.0f} s.", "",
              "| scene | steps | NeRF train s | DoF-NeRF train s | DoF / NeRF | lens search s | DoF / NeRF without it "
@@ -247,14 +245,6 @@ def main(argv: Optional[list[str]] = None) -> int:
 
 
 if __name__ == "__main__":
-    if "OMP_WAIT_POLICY" not in os.environ:
-        # the runs take turns in threads of one process, each with its own OpenMP team: a team that has
-        # just finished a step keeps spinning for a while and takes cores from the next run's step
-        # (measured on the NeRF backbone: both runs 16% faster with passive teams). Passive teams sleep
-        # as soon as their step ends; the setting must be made before torch starts, so the benchmark
-        # restarts itself once with it (an OMP_WAIT_POLICY already set is kept).
-        os.environ["OMP_WAIT_POLICY"] = "PASSIVE"
-        os.execv(sys.executable, [sys.executable, "-m", "benchmarks.method_cost", *sys.argv[1:]])
     try:
         raise SystemExit(main())
     except DofnerfError as error:
