@@ -141,7 +141,10 @@ def render_cost_markdown(rows: Sequence[dict]) -> str:
         "search s is that search alone; the overhead compares like with like only where NeRF's rays per "
         "step equal those of both DoF-NeRF phases (the joint step's: patch size squared), column "
         "\"equal rays/step\" (`profile=bench` has 576 in every step); s/image = one all-in-focus test "
-        "view. Peak memory is GPU memory on CUDA, process RSS on CPU.", "",
+        "view. Peak memory is GPU memory on CUDA, process RSS on CPU. The two methods' cells are separate "
+        "runs, so on a shared machine their ratio carries the machine's drift between them (several per "
+        "cent on 2 CPU cores); `python -m benchmarks.method_cost` measures the ratio within one run "
+        "(both methods' steps interleaved in one process).", "",
         f"Paper ({p['device']}, 400k steps): NeRF {p['nerf_ms_per_step']:.1f} ms/step, DoF-NeRF "
         f"{p['dof_ms_per_step']:.1f} ms/step ({overhead_percent(p['dof_ms_per_step'], p['nerf_ms_per_step']):+.1f}%); "
         f"rendering {p['nerf_s_per_image']:.2f} vs {p['dof_s_per_image']:.2f} s/image "
