@@ -32,12 +32,13 @@ from pathlib import Path
 from typing import Optional
 
 import lightning as L
+from hydra.errors import CompactHydraException
 import torch
 from omegaconf import DictConfig, OmegaConf
 
 from dofnerf.config import compose
 from dofnerf.config.compose import plain_config
-from dofnerf.errors import DofnerfError
+from dofnerf.errors import USER_ERROR_EXIT_CODE, DofnerfError
 from dofnerf.io import atomic_write_json, atomic_write_text
 from dofnerf.runs.machine import device_name, git_commit, set_threads
 from dofnerf.runs.run import train_run
@@ -247,5 +248,6 @@ def main(argv: Optional[list[str]] = None) -> int:
 if __name__ == "__main__":
     try:
         raise SystemExit(main())
-    except DofnerfError as error:
-        raise SystemExit(f"error: {error}") from None
+    except (DofnerfError, CompactHydraException) as error:  # a user error (unknown scene, backbone, key)
+        print(f"error: {error}", file=sys.stderr)
+        raise SystemExit(USER_ERROR_EXIT_CODE) from None

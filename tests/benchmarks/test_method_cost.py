@@ -62,3 +62,17 @@ def test_phase_step_ms_compares_the_same_window_of_the_run():
     row = method_cost.scene_row("cards", {"nerf": _metrics(50.0), "dof": _metrics(55.0, lens=1.0)},
                                 {"nerf": (10.0, 20.0), "dof": (11.0, 25.0)})
     assert math.isclose(row["pretrain_step_ratio"], 1.1) and math.isclose(row["joint_step_ratio"], 1.25)
+
+
+@pytest.mark.parametrize("args,names", [(["--backbone", "nosuch"], "nosuch"), (["--set", "train.lr=abc"], "train.lr")])
+def test_a_bad_option_ends_with_one_error_line_and_writes_nothing(tmp_path, args, names):
+    import subprocess
+    import sys
+
+    out = tmp_path / "cost"
+    done = subprocess.run([sys.executable, "-m", "benchmarks.method_cost", "--quick", "--out", str(out), *args],
+                          cwd=method_cost.__file__.rsplit("/benchmarks/", 1)[0], capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode != 0
+    assert "Traceback" not in done.stderr and names in done.stderr
+    assert not (out / "method_cost.json").exists()

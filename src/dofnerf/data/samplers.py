@@ -165,7 +165,6 @@ class PatchSampler:
         ray_table: Optional[RayTable] = None,
     ):
         self.scene = scene
-        self.ray_table = ray_table if ray_table is not None else RayTable(scene)
         self.patch_size = _check_positive_int("patch_size", patch_size)
         self.anchor_stride = _check_positive_int("anchor_stride", anchor_stride)
         if patch_size > scene.height or patch_size > scene.width:
@@ -190,6 +189,7 @@ class PatchSampler:
         self._offsets = torch.stack([ox.reshape(-1), oy.reshape(-1)], dim=-1)  # (P*P, 2) (x, y)
         self._perm_epoch: Optional[int] = None
         self._perm: Optional[Tensor] = None
+        self.ray_table = ray_table if ray_table is not None else RayTable(scene)
 
     def permutation(self, epoch: int) -> Tensor:
         """The shuffled order of (image, anchor) pairs for ``epoch`` (cached for the current epoch)."""
