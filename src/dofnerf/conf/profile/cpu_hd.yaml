@@ -11,9 +11,9 @@
 #
 #   dofnerf-train backbone=grid method=dof profile=cpu_hd threads=2
 #
-# Wall time on 2 cores (machine A of docs/benchmarks.md, grid): about 13 min for DoF-NeRF (611 s of
-# training, 109 s of it the lens search on 96 px patches; 373 ms a joint step) and 3.3 min for NeRF;
-# the first use generates the 504x378 scene into the cache (14.4 min).
+# Wall time on 2 cores (machine A of docs/benchmarks.md, grid, 3600 steps): about 21 min for DoF-NeRF
+# (1085-1121 s of training, 102-105 s of it the lens search on 96 px patches; 378-386 ms a joint step)
+# and about 4 min for NeRF; the first use of a scene at this size generates it into the cache (10-14 min).
 defaults:
   - cpu
   - _self_
