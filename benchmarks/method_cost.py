@@ -129,7 +129,9 @@ def scene_row(scene: str, metrics: dict[str, dict], phases: Optional[dict[str, t
     )
     if phases is not None:
         (nerf_pre, nerf_joint), (dof_pre, dof_joint) = phases["nerf"], phases["dof"]
+        # the DoF-NeRF joint median over both kinds of joint step (patches and in-focus rays), as compared
         row.update(nerf_first_half_step_ms=nerf_pre, nerf_second_half_step_ms=nerf_joint,
+                   dof_pretrain_step_ms=dof_pre, dof_joint_step_ms=dof_joint,
                    pretrain_step_ratio=_ratio(dof_pre, nerf_pre), joint_step_ratio=_ratio(dof_joint, nerf_joint))
     if CONTROL in metrics:
         row["control_ratio"] = float(metrics[CONTROL]["train_seconds"]) / float(nerf["train_seconds"])

@@ -62,6 +62,7 @@ def test_phase_step_ms_compares_the_same_window_of_the_run():
     row = method_cost.scene_row("cards", {"nerf": _metrics(50.0), "dof": _metrics(55.0, lens=1.0)},
                                 {"nerf": (10.0, 20.0), "dof": (11.0, 25.0)})
     assert math.isclose(row["pretrain_step_ratio"], 1.1) and math.isclose(row["joint_step_ratio"], 1.25)
+    assert (row["dof_pretrain_step_ms"], row["dof_joint_step_ms"]) == (11.0, 25.0)  # the compared medians
 
 
 @pytest.mark.parametrize("args,names", [(["--backbone", "nosuch"], "nosuch"), (["--set", "train.lr=abc"], "train.lr")])
