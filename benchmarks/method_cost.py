@@ -108,10 +108,12 @@ def phase_step_ms(timings: dict[str, list[float]], pretrain_steps: int, dof: boo
     return median(steps[:pretrain_steps]), median(steps[pretrain_steps:])
 
 
-def scene_row(scene: str, metrics: dict[str, dict], phases: Optional[dict[str, tuple]] = None) -> dict:
-    """The table row of one scene from its runs' metrics.json contents (name -> metrics) and, where
-    given, their :func:`phase_step_ms` (name -> (pretraining, joint) median ms)."""
+def scene_row(scene: str, metrics: dict[str, dict], phases: dict[str, tuple]) -> dict:
+    """The table row of one scene from its runs' metrics.json contents (name -> metrics) and their
+    :func:`phase_step_ms` (name -> (pretraining, joint) median ms; the DoF-NeRF joint median is over both
+    kinds of joint step, patches and in-focus rays, as compared)."""
     nerf, dof = metrics["nerf"], metrics["dof"]
+    (nerf_pre, nerf_joint), (dof_pre, dof_joint) = phases["nerf"], phases["dof"]
     lens = float(dof.get("lens_search_seconds") or 0.0)
     row = dict(
         scene=scene,
@@ -121,18 +123,16 @@ def scene_row(scene: str, metrics: dict[str, dict], phases: Optional[dict[str, t
         lens_search_seconds=lens,
         ratio=float(dof["train_seconds"]) / float(nerf["train_seconds"]),
         ratio_without_lens_search=(float(dof["train_seconds"]) - lens) / float(nerf["train_seconds"]),
-        dof_pretrain_step_ms=dof["timing_ms"].get("pretrain_step_ms"),
-        dof_joint_step_ms=dof["timing_ms"].get("joint_step_ms"),
+        nerf_first_half_step_ms=nerf_pre,
+        nerf_second_half_step_ms=nerf_joint,
+        dof_pretrain_step_ms=dof_pre,
+        dof_joint_step_ms=dof_joint,
+        pretrain_step_ratio=_ratio(dof_pre, nerf_pre),
+        joint_step_ratio=_ratio(dof_joint, nerf_joint),
         scatter_probe_ratio=dof["timing_ms"].get("scatter_overhead_ratio"),
         nerf_psnr=nerf["metrics"]["psnr"],
         dof_psnr=dof["metrics"]["psnr"],
     )
-    if phases is not None:
-        (nerf_pre, nerf_joint), (dof_pre, dof_joint) = phases["nerf"], phases["dof"]
-        # the DoF-NeRF joint median over both kinds of joint step (patches and in-focus rays), as compared
-        row.update(nerf_first_half_step_ms=nerf_pre, nerf_second_half_step_ms=nerf_joint,
-                   dof_pretrain_step_ms=dof_pre, dof_joint_step_ms=dof_joint,
-                   pretrain_step_ratio=_ratio(dof_pre, nerf_pre), joint_step_ratio=_ratio(dof_joint, nerf_joint))
     if CONTROL in metrics:
         row["control_ratio"] = float(metrics[CONTROL]["train_seconds"]) / float(nerf["train_seconds"])
     return row
@@ -176,8 +176,8 @@ def markdown(result: dict) -> str:
         lines.append(
             f"| {r['scene']} | {r['steps']} | {r['nerf_train_seconds']:.2f} | {r['dof_train_seconds']:.2f} | "
             f"{r['ratio']:.3f} | {r['lens_search_seconds']:.2f} | {r['ratio_without_lens_search']:.3f} | "
-            f"{_phase_cell(r.get('nerf_first_half_step_ms'), r['dof_pretrain_step_ms'], r.get('pretrain_step_ratio'))} | "
-            f"{_phase_cell(r.get('nerf_second_half_step_ms'), r['dof_joint_step_ms'], r.get('joint_step_ratio'))} | "
+            f"{_phase_cell(r['nerf_first_half_step_ms'], r['dof_pretrain_step_ms'], r['pretrain_step_ratio'])} | "
+            f"{_phase_cell(r['nerf_second_half_step_ms'], r['dof_joint_step_ms'], r['joint_step_ratio'])} | "
             f"{_fmt(r['scatter_probe_ratio'], '{:.3f}')} | "
             f"{r['nerf_psnr']:.2f} | {r['dof_psnr']:.2f} |"
             + (f" {_fmt(r.get('control_ratio'), '{:.3f}')} |" if control else ""))

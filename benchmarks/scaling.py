@@ -128,19 +128,20 @@ def row_from_metrics(metrics: dict, *, backbone: str, method: str, width: int, h
     )
 
 
-def _cell_key(row: dict) -> tuple:
-    return (row["backbone"], row["method"], row["width"], row["height"], row["views"], row["series"])
+def _cells(rows: list[dict]) -> dict[tuple, list[dict]]:
+    """The runs grouped by cell (backbone, method, width, height, views, series), in first-seen order."""
+    groups: dict[tuple, list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["backbone"], r["method"], r["width"], r["height"], r["views"], r["series"]), []).append(r)
+    return groups
 
 
 def median_rows(rows: list[dict]) -> list[dict]:
     """One row per cell (backbone, method, size, views, series): every cost and the PSNR is the median
     over the cell's repeats (None where no repeat has a value), ``repeats`` how many runs it has; in
     the order the cells first appear."""
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault(_cell_key(r), []).append(r)
     out = []
-    for members in groups.values():
+    for members in _cells(rows).values():
         row = {k: v for k, v in members[0].items() if k not in ("repeat", "run_dir")}
         for key in (*COSTS, "psnr", "train_seconds"):
             values = [m[key] for m in members if m.get(key) is not None]
@@ -166,11 +167,8 @@ def size_variation(cell_rows: list[dict]) -> dict:
 def repeat_spread(rows: list[dict]) -> dict:
     """{"<backbone>/<method> <W>x<H> <views>": {cost: (max - min) / median}} of each per-step cost over
     the repeats of one cell; None with fewer than two repeats."""
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault(_cell_key(r), []).append(r)
     out = {}
-    for (backbone, method, w, h, views, _), members in groups.items():
+    for (backbone, method, w, h, views, _), members in _cells(rows).items():
         spread = {}
         for cost in STEP_COSTS:
             values = [m[cost] for m in members if m.get(cost)]

@@ -40,11 +40,12 @@ def _metrics(train_seconds, lens=None, psnr=20.0):
 
 
 def test_scene_row_and_summary_compare_dof_with_nerf_and_the_control():
+    phases = {"nerf": (10.0, 10.0), "dof": (10.0, 11.0)}
     row = method_cost.scene_row("deep", {"nerf": _metrics(100.0), "dof": _metrics(104.0, lens=2.0),
-                                         "nerf_again": _metrics(101.0)})
+                                         "nerf_again": _metrics(101.0)}, phases)
     assert math.isclose(row["ratio"], 1.04) and math.isclose(row["ratio_without_lens_search"], 1.02)
     assert math.isclose(row["control_ratio"], 1.01)
-    other = method_cost.scene_row("cards", {"nerf": _metrics(50.0), "dof": _metrics(55.0, lens=1.0)})
+    other = method_cost.scene_row("cards", {"nerf": _metrics(50.0), "dof": _metrics(55.0, lens=1.0)}, phases)
     assert "control_ratio" not in other
     s = method_cost.summary([row, other])
     assert math.isclose(s["max_ratio"], 1.1) and not s["target_met"]
