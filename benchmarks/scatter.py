@@ -1,6 +1,8 @@
-"""Benchmark of ``scatter_defocus`` (not a test): ``python -m benchmarks.scatter [--quick] [--device]``.
+"""Benchmark of ``scatter_defocus`` (not a test): ``python -m benchmarks.scatter [--quick] [--device]
+[--backend]``.
 
-Prints a markdown table: for patches 32^2, 48^2, 64^2 and full images 128x96 and 504x378 (W x H), at max
+Prints a markdown table per backend (``--backend both``, the default on the CPU: the torch path and the
+compiled kernel of ``scatter_native.c``; CUDA has the torch path only): for patches 32^2, 48^2, 64^2 and full images 128x96 and 504x378 (W x H), at max
 radius 2, 5, 10 and 20 px: forward and forward+backward time (float32), visits per second (a visit is
 one (target, offset) pair the gather evaluates: B H W times the number of offsets looped, clipped to the
 image), the FLOP floor (25 FLOP per forward visit) as achieved GFLOP/s, and the speed-up over the float64
@@ -27,7 +29,8 @@ import time
 import numpy as np
 import torch
 
-from dofnerf.ops.scatter import scatter_defocus, scatter_reach
+from dofnerf.ops.scatter import SCATTER_BACKENDS, scatter_defocus, scatter_reach
+from dofnerf.ops.scatter_native import native_available, native_status
 from dofnerf.ops.scatter_reference import scatter_defocus_reference
 
 SIZES = [(32, 32), (48, 48), (64, 64), (128, 96), (504, 378)]  # (W, H)
@@ -93,20 +96,21 @@ def _offsets(H: int, W: int, reach: int) -> int:
     return (2 * min(reach, H - 1) + 1) * (2 * min(reach, W - 1) + 1)
 
 
-def bench_case(W: int, H: int, max_r: float, device: str, repeats: int, with_reference: bool) -> dict:
+def bench_case(W: int, H: int, max_r: float, device: str, repeats: int, with_reference: bool,
+               backend: str = "auto") -> dict:
     rad, S = _inputs(W, H, max_r, device)
     reach = scatter_reach(S)
     visits = H * W * _offsets(H, W, reach)
 
     def fwd():
         with torch.no_grad():
-            scatter_defocus(rad, S, gamma=2)
+            scatter_defocus(rad, S, gamma=2, backend=backend)
 
     a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
 
     def fwd_bwd():
         a.grad = b.grad = None
-        scatter_defocus(a, b, gamma=2).sum().backward()
+        scatter_defocus(a, b, gamma=2, backend=backend).sum().backward()
 
     t_f = _time(fwd, device, repeats, min_total_s=0.3)
     t_fb = _time(fwd_bwd, device, repeats, min_total_s=0.3)
@@ -129,9 +133,9 @@ def _fmt_row(row: dict) -> str:
     )
 
 
-def run_table(device: str, quick: bool) -> None:
+def run_table(device: str, quick: bool, backend: str = "auto") -> None:
     repeats = 2 if quick else 5
-    print(f"\n### {device} float32 (gamma 2, round kernel, B=1, C=3)\n")
+    print(f"\n### {device} float32, backend {backend} (gamma 2, round kernel, B=1, C=3)\n")
     print(
         "| size WxH | max r | R | Mvisits | fwd ms | fwd+bwd ms | Mvisits/s | GFLOP/s (25/visit) | "
         "ref f64 ms | ref/fwd |"
@@ -142,7 +146,7 @@ def run_table(device: str, quick: bool) -> None:
     for W, H in sizes:
         for max_r in radii:
             with_ref = device == "cpu" and W * H <= REFERENCE_MAX_PIXELS and not (quick and W * H > 64 * 64)
-            row = bench_case(W, H, max_r, device, repeats, with_ref)
+            row = bench_case(W, H, max_r, device, repeats, with_ref, backend)
             print(_fmt_row(row), flush=True)
     print(
         f"\nref f64 = scatter_defocus_reference (python loop over source pixels), timed once; skipped above "
@@ -150,15 +154,15 @@ def run_table(device: str, quick: bool) -> None:
     )
 
 
-def run_targets(device: str) -> bool:
-    print(f"\n### Targets, {device}\n")
+def run_targets(device: str, backend: str = "auto") -> bool:
+    print(f"\n### Targets, {device}, backend {backend}\n")
     ok = True
     rad, S = _inputs(48, 48, 8.0, device)
     a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
 
     def fwd_bwd():
         a.grad = b.grad = None
-        scatter_defocus(a, b, gamma=2).sum().backward()
+        scatter_defocus(a, b, gamma=2, backend=backend).sum().backward()
 
     t_ours = _time(fwd_bwd, device, 10, min_total_s=1.0)
     rad_np, S_np = rad.double().cpu().numpy(), S.double().cpu().numpy()
@@ -177,7 +181,7 @@ def run_targets(device: str) -> bool:
 
     def fwd():
         with torch.no_grad():
-            scatter_defocus(rad, S, gamma=2)
+            scatter_defocus(rad, S, gamma=2, backend=backend)
 
     t_full = _time(fwd, device, 3)
     passed = t_full <= 1.0
@@ -195,7 +199,13 @@ def main(argv: list[str] | None = None) -> int:
         help="cpu, cuda, or auto (cpu, plus cuda when available; default)",
     )
     parser.add_argument("--threads", type=int, default=2, help="torch CPU threads (default 2)")
+    parser.add_argument("--backend", default="both",
+                        help="torch, native, auto, or both (torch and native on the CPU; default)")
     args = parser.parse_args(argv)
+    if args.backend not in ("both", *SCATTER_BACKENDS):
+        parser.error(f"--backend must be both or one of {', '.join(SCATTER_BACKENDS)}, got {args.backend!r}")
+    if args.backend == "native" and not native_available():
+        parser.error(f"--backend native: {native_status()}")
     torch.set_num_threads(args.threads)
     if args.device == "auto":
         devices = ["cpu"] + (["cuda"] if torch.cuda.is_available() else [])
@@ -215,10 +225,18 @@ def main(argv: list[str] | None = None) -> int:
     print(f"# scatter_defocus benchmark: torch {torch.__version__}, {args.threads} threads, CPU {cpu}")
     if "cuda" in devices:
         print(f"# CUDA device: {torch.cuda.get_device_name(0)}")
+    print(f"# native kernel: {native_status()}")
     ok = True
     for device in devices:
-        run_table(device, args.quick)
-        ok &= run_targets(device)
+        if args.backend != "both":
+            backends = [args.backend]
+        elif device == "cpu" and native_available():
+            backends = ["torch", "native"]
+        else:
+            backends = ["torch"]
+        for backend in backends:
+            run_table(device, args.quick, backend)
+            ok &= run_targets(device, backend)
     return 0 if ok else 1
 
 

@@ -1,5 +1,5 @@
 """Test-wide settings: one torch thread per test process and per test (2-core CI machine), deterministic seeds, and
-one temporary cache for the built-in scenes of a test run (never the user's)."""
+one temporary cache for the built-in scenes and the compiled scatter kernel of a test run (never the user's)."""
 
 import os
 from pathlib import Path
@@ -37,10 +37,13 @@ def _scene_cache(tmp_path_factory):
         path.mkdir(exist_ok=True)
     else:
         path = tmp_path_factory.mktemp("dofnerf-cache")
-    old = os.environ.get("DOFNERF_CACHE")
-    os.environ["DOFNERF_CACHE"] = str(path)
+    # the compiled scatter kernel goes there too (built once per run, not into the user's ~/.cache)
+    settings = {"DOFNERF_CACHE": str(path), "DOFNERF_NATIVE_CACHE": str(path / "native")}
+    old = {key: os.environ.get(key) for key in settings}
+    os.environ.update(settings)
     yield path
-    if old is None:
-        os.environ.pop("DOFNERF_CACHE", None)
-    else:
-        os.environ["DOFNERF_CACHE"] = old
+    for key, value in old.items():
+        if value is None:
+            os.environ.pop(key, None)
+        else:
+            os.environ[key] = value

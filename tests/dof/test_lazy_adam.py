@@ -1,12 +1,38 @@
 """LazyAdam: plain Adam where every entry gets a gradient, frozen entries where it does not, and the
-slow element-by-element reference agrees with the vectorised step."""
+slow element-by-element reference agrees with the step. Every test runs on both of its paths: Python
+floats for small CPU parameters, tensor operations otherwise."""
 
 from __future__ import annotations
 
 import pytest
 import torch
 
+import dofnerf.dof.lazy_adam as lazy_adam
 from dofnerf.dof.lazy_adam import LazyAdam, lazy_adam_step_reference
+
+
+@pytest.fixture(autouse=True, params=["scalar", "tensor"])
+def step_path(request, monkeypatch):
+    if request.param == "tensor":
+        monkeypatch.setattr(lazy_adam, "SCALAR_PATH_MAX_ENTRIES", 0)
+    return request.param
+
+
+def test_both_paths_agree_on_a_long_sparse_run(monkeypatch):
+    results = []
+    for limit in (lazy_adam.SCALAR_PATH_MAX_ENTRIES, 0):
+        monkeypatch.setattr(lazy_adam, "SCALAR_PATH_MAX_ENTRIES", limit)
+        g = torch.Generator().manual_seed(4)
+        p = torch.nn.Parameter(torch.randn(2, 12, generator=g))
+        opt = LazyAdam([p], lr=0.05)
+        for step in range(200):
+            p.grad = torch.randn(2, 12, generator=g) * (torch.rand(2, 12, generator=g) < 0.2)
+            opt.step()
+        results.append((p.detach().clone(), {k: v.clone() for k, v in opt.state[p].items()}))
+    # float64 Python arithmetic against float32 tensor arithmetic: apart by rounding after 200 steps
+    torch.testing.assert_close(results[0][0], results[1][0], rtol=1e-4, atol=2e-5)
+    for key in ("step", "exp_avg", "exp_avg_sq"):
+        torch.testing.assert_close(results[0][1][key], results[1][1][key], rtol=1e-4, atol=1e-7)
 
 
 def test_dense_gradients_follow_plain_adam():
@@ -59,6 +85,6 @@ def test_entries_without_gradient_keep_value_and_moments():
     opt = LazyAdam([p], lr=0.1)
     p.grad = torch.tensor([1.0, 0.0])
     opt.step()
-    assert float(p[1]) == 2.0 and float(opt.state[p]["step"][1]) == 0 and float(opt.state[p]["exp_avg"][1]) == 0
+    assert float(p.detach()[1]) == 2.0 and float(opt.state[p]["step"][1]) == 0 and float(opt.state[p]["exp_avg"][1]) == 0
     with pytest.raises(ValueError, match="LazyAdam"):
         LazyAdam([p], lr=-1.0)

@@ -1,4 +1,9 @@
-"""scatter_defocus against the literal float64 Algorithm 1, gradients, hard cases, errors, reach."""
+"""scatter_defocus against the literal float64 Algorithm 1, gradients, hard cases, errors, reach.
+
+Every test runs on both backends (the torch path and the compiled kernel, through ``DOFNERF_SCATTER``),
+except those about the torch path's own internals (chunking, the CUDA loop, its cached constants); the
+kernel's own tests (threads, bands, build and fallback) are in test_scatter_native.py.
+"""
 
 import math
 
@@ -17,9 +22,32 @@ from dofnerf.ops.scatter import (
     scatter_reach,
     zero_radius_leak,
 )
+from dofnerf.ops.scatter_native import native_available, native_status
 from dofnerf.ops.scatter_reference import scatter_defocus_reference
 
 F64 = torch.float64
+
+TORCH_PATH_INTERNALS = {
+    "test_chunked_classes_give_identical_bits",
+    "test_plain_loop_path_gives_identical_bits",
+    "test_chunked_backward_recomputes_weights_exactly",
+    "test_plan_constants_are_built_once_per_reach_and_left_unchanged",
+}
+
+
+def pytest_generate_tests(metafunc):
+    if "scatter_backend" in metafunc.fixturenames:
+        torch_only = metafunc.definition.originalname in TORCH_PATH_INTERNALS
+        metafunc.parametrize("scatter_backend", ["torch"] if torch_only else ["torch", "native"], indirect=True)
+
+
+@pytest.fixture(autouse=True)
+def scatter_backend(request, monkeypatch):
+    """The backend ``scatter_defocus`` runs on in this test (native: skipped without a C compiler)."""
+    if request.param == "native" and not native_available():
+        pytest.skip(native_status())
+    monkeypatch.setenv("DOFNERF_SCATTER", request.param)
+    return request.param
 
 
 def _inputs(seed, B, H, W, C, max_r, dtype=F64, straddle=True, low=0.0):
@@ -209,15 +237,15 @@ def test_radius_at_and_next_to_integer(n, dtype):
 
 def test_radius_larger_than_image(monkeypatch):
     seen = []
-    real = scatter_mod._plan_constants
-    monkeypatch.setattr(scatter_mod, "_plan_constants", lambda *a: seen.append(a[:2]) or real(*a))
+    real = scatter_mod._plan_for
+    monkeypatch.setattr(scatter_mod, "_plan_for", lambda *a: seen.append(real(*a)[1:]) or real(*a))
     rad, _ = _inputs(6, 1, 5, 6, 3, max_r=1.0, low=0.1)
     S = torch.full((1, 5, 6), 50.3, dtype=F64)
     S[0, 0, 0] = -120.0
     a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
     y = scatter_defocus(a, b, gamma=2)
     y.sum().backward()
-    assert seen == [(4, 5), (4, 5)]  # forward and backward: offsets clipped to the image, not 121
+    assert seen == [(4, 5)]  # offsets clipped to the image, not 121
     assert torch.isfinite(a.grad).all() and torch.isfinite(b.grad).all()
     torch.testing.assert_close(y.detach(), scatter_defocus_reference(rad, S, gamma=2), rtol=0, atol=1e-10)
 
@@ -243,12 +271,12 @@ def test_reach_follows_the_data(monkeypatch):
     assert scatter_reach(torch.tensor([[[3.0]]])) == 4
     assert scatter_reach(torch.tensor([[[3.0 - 1e-6]]], dtype=F64)) == 3
     seen = []
-    real = scatter_mod._plan_constants
-    monkeypatch.setattr(scatter_mod, "_plan_constants", lambda *a: seen.append(real(*a)[0]) or real(*a))
+    real = scatter_mod._plan_for
+    monkeypatch.setattr(scatter_mod, "_plan_for", lambda *a: seen.append(real(*a)[1:]) or real(*a))
     rad = torch.rand(1, 16, 16, 3)
     scatter_defocus(rad, torch.zeros(1, 16, 16), gamma=2)
     scatter_defocus(rad, torch.full((1, 16, 16), 0.5).index_put_((torch.tensor([0]),) * 3, torch.tensor(-2.5)), gamma=2)
-    n_offsets = [sum(len(c[3]) for c in plan) for plan in seen]
+    n_offsets = [(2 * ry + 1) * (2 * rx + 1) for ry, rx in seen]
     assert n_offsets == [9, 49]  # all radii 0: one 3x3 pass; max |S| = 2.5: 7x7, not a fixed maximum
 
 

@@ -12,10 +12,17 @@ only where its gradient is non-zero (the dense form of ``torch.optim.SparseAdam`
 lens moves by about ``lr`` per patch of it, and an entry that every step touches (a lens group's shared
 K) follows plain Adam exactly
 (:func:`lazy_adam_step_reference` and the tests check both).
+
+Two paths, the same rule: a lens parameter has one entry per image or lens group (tens of entries), on
+which some twenty tensor operations cost more than the arithmetic (about 0.2 ms a parameter on the CPU,
+1-2% of a small training step); parameters of at most :data:`SCALAR_PATH_MAX_ENTRIES` entries on the CPU
+are updated entry by entry in Python floats (one read and one write per tensor), larger ones or CUDA
+tensors with tensor operations.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Iterable
 
 import torch
@@ -41,6 +48,32 @@ def lazy_adam_step_reference(param: Tensor, grad: Tensor, exp_avg: Tensor, exp_a
         m_hat = m[i] / (1 - beta1 ** float(n[i]))
         v_hat = v[i] / (1 - beta2 ** float(n[i]))
         p[i] -= lr * m_hat / (v_hat.sqrt() + eps)
+
+
+SCALAR_PATH_MAX_ENTRIES = 256
+"""Largest CPU parameter (entries) that :class:`LazyAdam` updates in Python floats; larger ones, and CUDA
+parameters (where a read to the host waits for the device), take the tensor path."""
+
+
+def _scalar_step(param: Tensor, grad: Tensor, state: dict, *, lr: float, beta1: float, beta2: float,
+                 eps: float) -> None:
+    """The lazy rule on a small CPU parameter, entry by entry in float64 Python arithmetic (rounded to
+    the tensors' dtype when written back)."""
+    g = grad.reshape(-1).tolist()
+    touched = [i for i, value in enumerate(g) if value != 0.0]
+    if not touched:
+        return
+    tensors = (param.data, state["step"], state["exp_avg"], state["exp_avg_sq"])
+    p, n, m, v = (t.reshape(-1).tolist() for t in tensors)
+    for i in touched:
+        n[i] += 1.0
+        m[i] = beta1 * m[i] + (1 - beta1) * g[i]
+        v[i] = beta2 * v[i] + (1 - beta2) * g[i] * g[i]
+        m_hat = m[i] / (1 - beta1 ** n[i])
+        v_hat = v[i] / (1 - beta2 ** n[i])
+        p[i] -= lr * m_hat / (math.sqrt(v_hat) + eps)
+    for t, values in zip(tensors, (p, n, m, v)):
+        t.copy_(torch.tensor(values, dtype=t.dtype).reshape(t.shape))
 
 
 class LazyAdam(torch.optim.Optimizer):
@@ -73,6 +106,9 @@ class LazyAdam(torch.optim.Optimizer):
                     state["step"] = torch.zeros_like(param)
                     state["exp_avg"] = torch.zeros_like(param)
                     state["exp_avg_sq"] = torch.zeros_like(param)
+                if param.device.type == "cpu" and param.numel() <= SCALAR_PATH_MAX_ENTRIES:
+                    _scalar_step(param, grad, state, lr=group["lr"], beta1=beta1, beta2=beta2, eps=group["eps"])
+                    continue
                 touched = grad != 0
                 if not bool(touched.any()):
                     continue

@@ -54,6 +54,7 @@ from __future__ import annotations
 import functools
 import math
 import numbers
+import os
 
 import torch
 from torch import Tensor
@@ -70,6 +71,8 @@ __all__ = [
     "ROOT_MIN_RADIANCE",
     "MAX_DEFOCUS_RADIUS",
     "CHUNK_ELEMENTS",
+    "SCATTER_BACKENDS",
+    "resolve_backend",
 ]
 
 SOFT_EDGE_SLOPE = 4.0
@@ -418,6 +421,40 @@ def _plan_for(defocus: Tensor, max_radius: float, blades, rotation):
     return (None if blades is None else int(blades), float(rotation)), ry, rx
 
 
+SCATTER_BACKENDS = ("auto", "native", "torch")
+"""Implementations :func:`scatter_defocus` can run: ``native`` the compiled CPU kernel
+(:mod:`dofnerf.ops.scatter_native`), ``torch`` the tensor-operation path of this module (any device),
+``auto`` the kernel for CPU tensors when it is built, else torch. The default comes from the environment
+variable ``DOFNERF_SCATTER`` (unset: ``auto``)."""
+
+
+def resolve_backend(backend: str | None, device: torch.device, channels: int) -> str:
+    """``native`` or ``torch`` for a call on ``device`` with ``channels`` channels (see
+    :data:`SCATTER_BACKENDS`). ValueError for an unknown name; RuntimeError when ``native`` is asked for
+    and cannot run (a CUDA tensor, too many channels, no compiler: the message says which)."""
+    from . import scatter_native
+
+    source = "backend"
+    if backend is None:
+        backend, source = os.environ.get("DOFNERF_SCATTER", "auto") or "auto", "DOFNERF_SCATTER"
+    if backend not in SCATTER_BACKENDS:
+        raise ValueError(f"{source} must be one of {', '.join(SCATTER_BACKENDS)}, got {backend!r}")
+    if backend == "torch":
+        return "torch"
+    problem = None
+    if device.type != "cpu":
+        problem = f"the compiled scatter runs on the CPU only, the tensors are on {device}"
+    elif channels > scatter_native.NATIVE_MAX_CHANNELS:
+        problem = f"the compiled scatter takes at most {scatter_native.NATIVE_MAX_CHANNELS} channels, got {channels}"
+    elif not scatter_native.native_available():
+        problem = scatter_native.native_status()
+    if problem is None:
+        return "native"
+    if backend == "native":
+        raise RuntimeError(f"{source}=native: {problem}")
+    return "torch"
+
+
 def scatter_defocus(
     radiance: Tensor,
     defocus: Tensor,
@@ -425,6 +462,7 @@ def scatter_defocus(
     gamma: float,
     blades: int | None = None,
     rotation: float = 0.0,
+    backend: str | None = None,
 ) -> Tensor:
     """Scatter radiance by a signed per-pixel defocus radius (DoF-NeRF Algorithm 1, exact).
 
@@ -434,12 +472,15 @@ def scatter_defocus(
         gamma: > 0, the gamma of the linearisation C^gamma (released trainer 2, render helpers 4).
         blades: None for the round aperture, or n >= 3 for the regular n-gon of Eq. 9.
         rotation: polygon rotation phi in radians (vertices at atan2(dy, dx) = -phi + 2 pi j / n).
+        backend: ``auto``, ``native`` or ``torch`` (:data:`SCATTER_BACKENDS`); None reads
+            ``DOFNERF_SCATTER`` (default ``auto``: the compiled kernel for CPU tensors when built).
 
     Returns:
-        (B, H, W, C), differentiable w.r.t. ``radiance`` and ``defocus`` (both kernels). Deterministic.
+        (B, H, W, C), differentiable w.r.t. ``radiance`` and ``defocus`` (both backends). Deterministic
+        for a given backend; the two backends agree to float rounding.
 
-    Cost: one pass per offset in [-R, R]^2, R = ``scatter_reach(defocus)`` clipped to the image; all radii
-    0 gives 9 offsets. Memory: O(B H W C), independent of R. Raises ValueError naming the argument for
+    Cost (torch backend): one pass per offset in [-R, R]^2, R = ``scatter_reach(defocus)`` clipped to the
+    image; all radii 0 gives 9 offsets. The native backend visits each source's own window only. Memory: O(B H W C), independent of R. Raises ValueError naming the argument for
     wrong shapes, dtypes, devices, NaN/inf, negative radiance, gamma <= 0 or blades < 3.
 
     Example: one bright pixel blurred with radius 1.5 everywhere spreads into a 5 x 5 disc (gamma 1
@@ -459,8 +500,13 @@ def scatter_defocus(
     gamma = float(gamma)
     aperture, reach_y, reach_x = _plan_for(defocus, max_radius, blades, rotation)
     linear = _to_linear(radiance, gamma)
-    acc = _ScatterAccumulate.apply(linear, defocus.abs(), aperture, reach_y, reach_x)
     C = radiance.shape[-1]
+    if resolve_backend(backend, radiance.device, C) == "native":
+        from .scatter_native import native_accumulate
+
+        acc = native_accumulate(linear, defocus.abs(), aperture, reach_y, reach_x)
+    else:
+        acc = _ScatterAccumulate.apply(linear, defocus.abs(), aperture, reach_y, reach_x)
     return _from_linear(acc[..., :C], acc[..., C:], gamma)
 
 

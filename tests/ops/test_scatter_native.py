@@ -1,0 +1,158 @@
+"""The compiled scatter kernel: threads and bands give the same bits, the reference on tall images,
+the build into its cache, and the fallback to the torch path without a compiler."""
+
+import pytest
+import torch
+
+import dofnerf.ops.scatter_native as native
+from dofnerf.ops.scatter import resolve_backend, scatter_defocus
+from dofnerf.ops.scatter_reference import scatter_defocus_reference
+
+F64 = torch.float64
+
+needs_kernel = pytest.mark.skipif(not native.native_available(), reason=native.native_status())
+
+
+@pytest.fixture
+def fresh_load():
+    """Forget the loaded kernel before and after the test (it is rebuilt or reloaded on next use)."""
+    native._load.cache_clear()
+    yield
+    native._load.cache_clear()
+
+
+def _inputs(seed, B, H, W, C, max_r, dtype=torch.float32):
+    g = torch.Generator().manual_seed(seed)
+    rad = 0.05 + torch.rand(B, H, W, C, generator=g, dtype=F64)
+    S = (torch.rand(B, H, W, generator=g, dtype=F64) * 2 - 1) * max_r
+    return rad.to(dtype), S.to(dtype)
+
+
+def _run(rad, S, **kw):
+    a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
+    y = scatter_defocus(a, b, gamma=2, backend="native", **kw)
+    (y * torch.linspace(0.1, 1, y.numel(), dtype=y.dtype).reshape(y.shape)).sum().backward()
+    return y.detach(), a.grad, b.grad
+
+
+@needs_kernel
+@pytest.mark.parametrize("shape", [(1, 75, 41, 3), (5, 20, 23, 3), (2, 40, 30, 5)])
+def test_same_bits_on_any_thread_count(monkeypatch, shape):
+    """Images taller than the band (75, 40 rows: banded forward) and a batch of small ones (threads over
+    images): 1, 2 and 3 threads give identical forward and backward bits."""
+    monkeypatch.setattr(native, "SINGLE_THREAD_WORK", 0)  # threads even on these small inputs
+    rad, S = _inputs(1, *shape, max_r=6.5)
+    runs = []
+    for threads in (1, 2, 3):
+        torch.set_num_threads(threads)
+        runs.append(_run(rad, S))
+    for other in runs[1:]:
+        for x, y in zip(runs[0], other):
+            assert torch.equal(x, y)
+
+
+@needs_kernel
+@pytest.mark.parametrize("blades", [None, 6])
+def test_tall_image_matches_reference(monkeypatch, blades):
+    """The banded forward (bands of 32 source rows, each with its reach of rows above and below) and the
+    backward against the float64 reference and the plain-autograd gather."""
+    monkeypatch.setattr(native, "SINGLE_THREAD_WORK", 0)
+    torch.set_num_threads(2)
+    rad, S = _inputs(2, 1, 70, 9, 3, max_r=7.5, dtype=F64)
+    y, grad_rad, grad_S = _run(rad, S, blades=blades, rotation=0.3)
+    ref = scatter_defocus_reference(rad, S, gamma=2, blades=blades, rotation=0.3)
+    torch.testing.assert_close(y, ref, rtol=0, atol=1e-10)
+    a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
+    t = scatter_defocus(a, b, gamma=2, blades=blades, rotation=0.3, backend="torch")
+    (t * torch.linspace(0.1, 1, t.numel(), dtype=F64).reshape(t.shape)).sum().backward()
+    torch.testing.assert_close(grad_rad, a.grad, rtol=0, atol=1e-10)
+    torch.testing.assert_close(grad_S, b.grad, rtol=0, atol=1e-10)
+
+
+@needs_kernel
+def test_float32_agrees_with_the_torch_path():
+    rad, S = _inputs(3, 2, 24, 24, 3, max_r=5.9)
+    ours = _run(rad, S)
+    a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
+    t = scatter_defocus(a, b, gamma=2, backend="torch")
+    (t * torch.linspace(0.1, 1, t.numel()).reshape(t.shape)).sum().backward()
+    for x, y in zip(ours, (t.detach(), a.grad, b.grad)):
+        torch.testing.assert_close(x, y, rtol=1e-5, atol=1e-6)
+
+
+@needs_kernel
+def test_one_sided_gradients_equal_the_full_ones():
+    """The backward with one input's gradient only (the lens search's and the in-focus paths') gives
+    that gradient as the backward with both."""
+    rad, S = _inputs(4, 1, 10, 12, 3, max_r=3.0)
+    a = rad.clone().requires_grad_()
+    scatter_defocus(a, S, gamma=2, backend="native").sum().backward()  # defocus without grad
+    b = S.clone().requires_grad_()
+    scatter_defocus(rad, b, gamma=2, backend="native").sum().backward()  # radiance without grad
+    a2, b2 = rad.clone().requires_grad_(), S.clone().requires_grad_()
+    scatter_defocus(a2, b2, gamma=2, backend="native").sum().backward()
+    assert torch.equal(a.grad, a2.grad) and torch.equal(b.grad, b2.grad)
+
+
+def test_no_compiler_falls_back_to_torch(monkeypatch, fresh_load):
+    monkeypatch.setattr(native, "_compiler", lambda: None)
+    assert not native.native_available()
+    assert "no C compiler" in native.native_status()
+    rad, S = _inputs(5, 1, 6, 7, 3, max_r=2.5, dtype=F64)
+    monkeypatch.delenv("DOFNERF_SCATTER", raising=False)
+    torch.testing.assert_close(scatter_defocus(rad, S, gamma=2), scatter_defocus_reference(rad, S, gamma=2),
+                               rtol=0, atol=1e-10)
+    with pytest.raises(RuntimeError, match="native.*no C compiler"):
+        scatter_defocus(rad, S, gamma=2, backend="native")
+    monkeypatch.setenv("DOFNERF_SCATTER", "native")
+    with pytest.raises(RuntimeError, match="DOFNERF_SCATTER=native"):
+        scatter_defocus(rad, S, gamma=2)
+
+
+def test_failed_build_leaves_no_file_and_falls_back(monkeypatch, tmp_path, fresh_load):
+    if native._compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv("DOFNERF_NATIVE_CACHE", str(tmp_path / "native"))
+    monkeypatch.setattr(native, "CFLAGS", ("-O3", "-shared", "-fPIC", "--no-such-flag"))
+    monkeypatch.setattr(native.tempfile, "gettempdir", lambda: str(tmp_path / "tmp"))
+    assert not native.native_available()
+    assert "could not build the scatter kernel" in native.native_status()
+    leftovers = [p for p in tmp_path.rglob("*") if p.is_file()]
+    assert leftovers == []
+    assert resolve_backend(None, torch.device("cpu"), 3) == "torch"
+
+
+def test_build_goes_to_the_cache_folder(monkeypatch, tmp_path, fresh_load):
+    if native._compiler() is None:
+        pytest.skip("no C compiler")
+    cache = tmp_path / "native"
+    monkeypatch.setenv("DOFNERF_NATIVE_CACHE", str(cache))
+    assert native.native_available(), native.native_status()
+    built = sorted(p.name for p in cache.iterdir())
+    assert len(built) == 1 and built[0].startswith("scatter-") and built[0].endswith(".so")
+    assert str(cache) in native.native_status()
+
+
+def test_backend_names_are_checked(monkeypatch):
+    rad, S = _inputs(6, 1, 4, 4, 3, max_r=1.0)
+    with pytest.raises(ValueError, match="backend must be one of auto, native, torch, got 'fast'"):
+        scatter_defocus(rad, S, gamma=2, backend="fast")
+    monkeypatch.setenv("DOFNERF_SCATTER", "gpu")
+    with pytest.raises(ValueError, match="DOFNERF_SCATTER must be one of"):
+        scatter_defocus(rad, S, gamma=2)
+
+
+def test_too_many_channels_use_the_torch_path(monkeypatch):
+    """NATIVE_MAX_CHANNELS guards the backward's fixed-size channel array: wider inputs go to torch."""
+    rad, S = _inputs(7, 1, 5, 6, native.NATIVE_MAX_CHANNELS + 1, max_r=2.0, dtype=F64)
+    assert resolve_backend("auto", torch.device("cpu"), rad.shape[-1]) == "torch"
+    torch.testing.assert_close(scatter_defocus(rad, S, gamma=2, backend="auto"),
+                               scatter_defocus_reference(rad, S, gamma=2), rtol=0, atol=1e-10)
+    with pytest.raises(RuntimeError, match="at most 64 channels"):
+        scatter_defocus(rad, S, gamma=2, backend="native")
+
+
+def test_cuda_tensors_use_the_torch_path():
+    assert resolve_backend("auto", torch.device("cuda"), 3) == "torch"
+    with pytest.raises(RuntimeError, match="CPU only"):
+        resolve_backend("native", torch.device("cuda"), 3)
