@@ -18,7 +18,12 @@ r_q >= max(|o_x|, |o_y|) - 1). That mask makes the gather equal to the per-sourc
 pixels whose windows differ too. No atomics: every output is summed in a fixed order, so two runs give
 identical bits (CPU and CUDA).
 
-Implementation (:func:`scatter_defocus`): offsets that share the same weight function of r (the 8
+Backends (:data:`SCATTER_BACKENDS`): for CPU tensors :func:`scatter_defocus` runs the compiled kernel of
+:mod:`dofnerf.ops.scatter_native` when it is built (the same sums, source by source over each source's
+own window); otherwise, and on CUDA, the torch implementation below. Both keep the guards listed under
+Numerics (the argument checks and the gamma handling are this module's, shared).
+
+Torch implementation (:func:`scatter_defocus`): offsets that share the same weight function of r (the 8
 symmetric copies of (|dx|, |dy|) for the round kernel; offsets with equal l and k for the polygon) form
 one *class*. Per chunk of classes the weight maps are computed at once over the source pixels, as
 ``sigmoid(8 (r k - l)) / (r^2 + 0.2)`` (equal to the tanh form; 1 + tanh(z) loses digits in float32 for
