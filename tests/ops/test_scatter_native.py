@@ -94,10 +94,11 @@ def test_one_sided_gradients_equal_the_full_ones():
     assert torch.equal(a.grad, a2.grad) and torch.equal(b.grad, b2.grad)
 
 
-def test_no_compiler_falls_back_to_torch(monkeypatch, fresh_load):
+def test_no_compiler_falls_back_to_torch(monkeypatch, fresh_load, capsys):
     monkeypatch.setattr(native, "_compiler", lambda: None)
     assert not native.native_available()
     assert "no C compiler" in native.native_status()
+    assert capsys.readouterr().err.count("notice: no C compiler") == 1  # said once, not per call
     rad, S = _inputs(5, 1, 6, 7, 3, max_r=2.5, dtype=F64)
     monkeypatch.delenv("DOFNERF_SCATTER", raising=False)
     torch.testing.assert_close(scatter_defocus(rad, S, gamma=2), scatter_defocus_reference(rad, S, gamma=2),
@@ -109,7 +110,7 @@ def test_no_compiler_falls_back_to_torch(monkeypatch, fresh_load):
         scatter_defocus(rad, S, gamma=2)
 
 
-def test_failed_build_leaves_no_file_and_falls_back(monkeypatch, tmp_path, fresh_load):
+def test_failed_build_leaves_no_file_and_falls_back(monkeypatch, tmp_path, fresh_load, capsys):
     if native._compiler() is None:
         pytest.skip("no C compiler")
     monkeypatch.setenv("DOFNERF_NATIVE_CACHE", str(tmp_path / "native"))
@@ -117,12 +118,13 @@ def test_failed_build_leaves_no_file_and_falls_back(monkeypatch, tmp_path, fresh
     monkeypatch.setattr(native.tempfile, "gettempdir", lambda: str(tmp_path / "tmp"))
     assert not native.native_available()
     assert "could not build the scatter kernel" in native.native_status()
+    assert "--no-such-flag" in capsys.readouterr().err
     leftovers = [p for p in tmp_path.rglob("*") if p.is_file()]
     assert leftovers == []
     assert resolve_backend(None, torch.device("cpu"), 3) == "torch"
 
 
-def test_build_goes_to_the_cache_folder(monkeypatch, tmp_path, fresh_load):
+def test_build_goes_to_the_cache_folder(monkeypatch, tmp_path, fresh_load, capsys):
     if native._compiler() is None:
         pytest.skip("no C compiler")
     cache = tmp_path / "native"
@@ -131,6 +133,10 @@ def test_build_goes_to_the_cache_folder(monkeypatch, tmp_path, fresh_load):
     built = sorted(p.name for p in cache.iterdir())
     assert len(built) == 1 and built[0].startswith("scatter-") and built[0].endswith(".so")
     assert str(cache) in native.native_status()
+    assert f"notice: compiled the scatter kernel into {cache}" in capsys.readouterr().err
+    native._load.cache_clear()
+    assert native.native_available()  # loaded from the cache: no second build, no notice
+    assert capsys.readouterr().err == ""
 
 
 def test_backend_names_are_checked(monkeypatch):

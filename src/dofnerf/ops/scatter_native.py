@@ -28,7 +28,9 @@ import os
 import platform
 import shutil
 import subprocess
+import sys
 import tempfile
+import time
 from pathlib import Path
 
 import torch
@@ -107,7 +109,9 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
         return None, f"kernel source {SOURCE} is missing"
     cc = _compiler()
     if cc is None:
-        return None, "no C compiler found ($CC, cc, gcc, clang): the torch scatter is used"
+        status = "no C compiler found ($CC, cc, gcc, clang): the torch scatter is used"
+        print(f"notice: {status}", file=sys.stderr, flush=True)
+        return None, status
     key = hashlib.sha1()
     key.update(SOURCE.read_bytes())
     key.update(" ".join((cc, _compiler_version(cc), *CFLAGS, platform.machine(), platform.system())).encode())
@@ -116,8 +120,12 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
     errors = []
     for target in candidates:
         try:
-            if not target.is_file():
+            built = not target.is_file()
+            if built:
+                started = time.perf_counter()
                 _build(cc, target)
+                print(f"notice: compiled the scatter kernel into {target} ({time.perf_counter() - started:.1f} s, "
+                      "once per machine and kernel version)", file=sys.stderr, flush=True)
             lib = ctypes.CDLL(str(target))
             _declare(lib)
             if lib.dof_scatter_max_channels() != NATIVE_MAX_CHANNELS:
@@ -125,7 +133,9 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
             return lib, f"compiled kernel {target}"
         except (OSError, RuntimeError, subprocess.SubprocessError, AttributeError) as exc:
             errors.append(f"{target}: {exc}")
-    return None, "could not build the scatter kernel (" + "; ".join(errors) + "): the torch scatter is used"
+    status = "could not build the scatter kernel (" + "; ".join(errors) + "): the torch scatter is used"
+    print(f"notice: {status}", file=sys.stderr, flush=True)
+    return None, status
 
 
 def native_available() -> bool:
