@@ -162,3 +162,18 @@ def test_cuda_tensors_use_the_torch_path():
     assert resolve_backend("auto", torch.device("cuda"), 3) == "torch"
     with pytest.raises(RuntimeError, match="CPU only"):
         resolve_backend("native", torch.device("cuda"), 3)
+
+
+def test_a_folder_others_can_write_to_is_not_loaded_from(monkeypatch, tmp_path, fresh_load, capsys):
+    """The kernel is a shared library: a cache folder writable by other users is refused (one could plant a
+    library there), and the per-user folder under the temporary directory is used instead."""
+    if native._compiler() is None:
+        pytest.skip("no C compiler")
+    shared = tmp_path / "shared"
+    shared.mkdir()
+    shared.chmod(0o777)
+    monkeypatch.setenv("DOFNERF_NATIVE_CACHE", str(shared))
+    monkeypatch.setattr(native.tempfile, "gettempdir", lambda: str(tmp_path / "tmp"))
+    assert native.native_available(), native.native_status()
+    assert list(shared.iterdir()) == []
+    assert str(tmp_path / "tmp") in native.native_status()

@@ -117,6 +117,10 @@ class DofMethodConfig(MethodConfig):
     """also scatter the coarse output (with the fine disparity), as the authors do"""
     in_focus_radius_px: float = 0.05
     """skip the scatter for a patch whose largest |defocus radius| is below this (pixels)"""
+    depth_gradient: bool = True
+    """the blur's gradient reaches the field through the rendered disparity that sets each pixel's radius
+    (Algorithm 1 as a differentiable function of the concentrated depth); false: the disparity is taken
+    as a constant in the scatter, so the field learns from colour only and the lens from both"""
     in_focus_images_as_rays: bool = True
     """joint phase: a step whose image is in focus (K |d - d_F| < in_focus_radius_px over the whole
     disparity range) trains the field on random rays of the in-focus images instead of the patch

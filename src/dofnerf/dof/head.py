@@ -28,6 +28,8 @@ class ScatterHead:
             whose aperture collapsed to in-focus costs no scatter); while the lens needs a gradient the
             3x3 scatter still runs for its gradient only, so the lens can leave the in-focus zone.
         ndc_near: NDC near plane, for legacy units.
+        depth_gradient: the radius keeps its gradient with respect to the rendered disparity (the field's
+            geometry learns from the blur); False detaches the disparity (``method.depth_gradient``).
     """
 
     def __init__(
@@ -40,6 +42,7 @@ class ScatterHead:
         ndc_near: float = 1.0,
         blades: int | None = None,
         rotation: float = 0.0,
+        depth_gradient: bool = True,
     ) -> None:
         self.gamma = float(gamma)
         self.units = units
@@ -48,6 +51,7 @@ class ScatterHead:
         self.ndc_near = float(ndc_near)
         self.blades = blades
         self.rotation = float(rotation)
+        self.depth_gradient = bool(depth_gradient)
         lens_disparity(torch.zeros(1), units=units)  # validates units
 
     def radius(self, disparity: Tensor, K: Tensor, focus_disparity: Tensor) -> Tensor:
@@ -67,7 +71,7 @@ class ScatterHead:
         Returns:
             (name -> (B, H, W, 3) blurred colours, the (B, H, W) radius used, whether scatter ran).
         """
-        radius = self.radius(disparity, K, focus_disparity)
+        radius = self.radius(disparity if self.depth_gradient else disparity.detach(), K, focus_disparity)
         in_focus = float(radius.detach().abs().max()) < self.in_focus_radius_px
         if in_focus and not (torch.is_grad_enabled() and radius.requires_grad):
             return dict(colours), radius, False

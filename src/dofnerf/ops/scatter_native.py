@@ -14,7 +14,9 @@ at reach 6 forward + backward is several times faster (docs/benchmarks.md, "Scat
 
 Build: on first use the C file is compiled with the system C compiler (``$CC`` or ``cc``; ``-O3
 -shared -fPIC -pthread``) into ``$DOFNERF_NATIVE_CACHE`` or ``~/.cache/dofnerf/native`` (a file named by
-the hash of the source, compiler and flags, written atomically), then loaded with ctypes. If no compiler
+the hash of the source, compiler and flags, written atomically; a folder that another user owns or can
+write to is refused, and a per-user folder under the temporary directory is tried next), then loaded
+with ctypes. If no compiler
 is found or the build fails, :func:`native_status` says why and ``auto`` falls back to the torch path.
 ``DOFNERF_SCATTER=torch`` (or ``scatter_defocus(..., backend="torch")``) turns the kernel off.
 """
@@ -73,9 +75,19 @@ def _compiler_version(cc: str) -> str:
     return out.stdout.splitlines()[0] if out.stdout else ""
 
 
+def _private_folder(folder: Path) -> None:
+    """Create ``folder`` (mode 0700) or check that it is this user's and not writable by others: a shared
+    library is loaded from it, so a folder another user can write to (a planted ``.so``) is refused."""
+    folder.mkdir(parents=True, exist_ok=True, mode=0o700)
+    info = folder.stat()
+    if hasattr(os, "getuid") and info.st_uid != os.getuid():
+        raise RuntimeError(f"{folder} belongs to another user")
+    if info.st_mode & 0o022:
+        raise RuntimeError(f"{folder} is writable by other users")
+
+
 def _build(cc: str, target: Path) -> None:
     """Compile SOURCE into ``target`` (atomically: a temporary file in the same folder, then renamed)."""
-    target.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=target.stem + "-", suffix=".so.tmp", dir=target.parent)
     os.close(fd)
     try:
@@ -116,10 +128,12 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
     key.update(SOURCE.read_bytes())
     key.update(" ".join((cc, _compiler_version(cc), *CFLAGS, platform.machine(), platform.system())).encode())
     name = f"scatter-{key.hexdigest()[:16]}.so"
-    candidates = [_cache_dir() / name, Path(tempfile.gettempdir()) / f"dofnerf-native-{os.getuid()}" / name]
+    user = os.getuid() if hasattr(os, "getuid") else os.getlogin()
+    candidates = [_cache_dir() / name, Path(tempfile.gettempdir()) / f"dofnerf-native-{user}" / name]
     errors = []
     for target in candidates:
         try:
+            _private_folder(target.parent)
             built = not target.is_file()
             if built:
                 started = time.perf_counter()

@@ -84,6 +84,7 @@ class DofNerfModule(L.LightningModule):
                 scatter_coarse=bool(method.scatter_coarse),
                 in_focus_radius_px=float(method.in_focus_radius_px),
                 ndc_near=scene_info.ndc_near,
+                depth_gradient=bool(method.depth_gradient),
             )
         # persisted so that a resumed run does not redo the data-driven lens initialisation
         self.register_buffer("lens_initialised", torch.tensor(False))
