@@ -46,6 +46,9 @@ def test_a_key_added_later_leaves_the_hash_at_its_neutral_value_only(tmp_path):
     changed = _cfg(tmp_path, "method=dof", "lens.init_field_blur=mean")
     assert config_hash(changed) != config_hash(plain)
     assert hashed_config(changed)["lens"]["init_field_blur"] == "mean"
+    detached = _cfg(tmp_path, "method=dof", "method.depth_gradient=false")
+    assert config_hash(detached) != config_hash(plain)
+    assert hashed_config(detached)["method"]["depth_gradient"] is False
 
 
 @pytest.mark.slow
