@@ -37,6 +37,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "refine_grid": {"refine_grid": True},
     "refine_grid5": {"refine_grid": True, "refine_count": 5},
     "full_grid": {"search": "full", "refine_grid": True},
+    "patches4": {"patches": 4},
     "patches8_grid": {"patches": 8, "refine_grid": True},
     "patches12_full": {"patches": 12, "search": "full"},
     "patches12_grid": {"patches": 12, "refine_grid": True},
