@@ -50,7 +50,7 @@ def test_lens_pushed_towards_zero_keeps_a_gradient(aperture_param):
     the released code's relu(x) + 1e-5 dies there (the same push on it ends with a zero gradient)."""
     lens = LensParams(1, init_K=1e-4, aperture_param=aperture_param)
     grad = _pushed_to_zero(lambda raw: lens.K(), lens.raw_K)
-    K = float(lens.K())
+    K = float(lens.K().detach())
     assert math.isfinite(K) and 0 < K < 1e-4 * math.exp(-4) and grad > 0
     relu_raw = torch.tensor([1e-4], requires_grad=True)
     assert _pushed_to_zero(lambda raw: torch.relu(raw) + 1e-5, relu_raw) == 0.0

@@ -177,3 +177,19 @@ def test_a_folder_others_can_write_to_is_not_loaded_from(monkeypatch, tmp_path, 
     assert native.native_available(), native.native_status()
     assert list(shared.iterdir()) == []
     assert str(tmp_path / "tmp") in native.native_status()
+
+
+@needs_kernel
+def test_the_kernel_refuses_a_channel_count_it_cannot_hold():
+    """MAX_CHANNELS in the C file guards the backward's local array even when called directly."""
+    lib = native._load()[0]
+    C = native.NATIVE_MAX_CHANNELS + 1
+    lin, r = torch.rand(1, 4, 4, C), torch.rand(1, 4, 4)
+    out = torch.zeros(1, 4, 4, C + 1)
+    args = native._plan_args(lin.shape, 1, 1, (None, 0.0), 1)
+    rc = lib.dof_scatter_forward_f32(lin.data_ptr(), r.data_ptr(), out.data_ptr(), *args)
+    assert rc == 2 and torch.equal(out, torch.zeros_like(out))
+    with pytest.raises(ValueError, match="takes 1 to 64 channels"):
+        native._check_rc(rc)
+    with pytest.raises(MemoryError):
+        native._check_rc(1)

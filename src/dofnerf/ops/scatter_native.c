@@ -33,6 +33,9 @@
  * the result bits, depend on the shapes only, never on the thread count) */
 #define BAND_ROWS 32
 #define MAX_THREADS 64
+/* most channels a call takes (the backward sums a source's channel gradients in a local array); the
+ * entry points return 2 for more */
+#define MAX_CHANNELS 64
 
 /* Largest exponent, 8 l, for which exp(8 l) is split off the sigmoid (see plan_t.exp_8l): keeps exp(8 l)
  * and exp(-8 r) finite and non-zero in double (exp overflows at 709.8), so the product has no 0 * inf */
@@ -76,12 +79,12 @@ static int window_of(double r, int max_ring) {
 
 #define DEFINE_KERNELS(T, SUFFIX, EXP)                                                                  \
                                                                                                         \
-/* weights (and d/dr) of the classes a source of radius r reaches: wc[c], dwc[c] for c < returned n */ \
+/* weights (and d/dr) of the classes a source of radius r reaches: wc[c], dwc[c] for c < returned n */  \
 static int class_weights_##SUFFIX(const plan_t *p, T r, int h, T *wc, T *dwc) {                         \
     const T inv = (T)1 / (r * r + (T)p->radius_sq_offset);                                              \
     int n = 0;                                                                                          \
     while (n < p->n_classes && p->class_ring[n] <= h) n++;                                              \
-    /* e = exp(-z), z = 8 (r k - l); s = 1 / (1 + e); 1 - s = e s (no cancellation for z >> 0);        \
+    /* e = exp(-z), z = 8 (r k - l); s = 1 / (1 + e); 1 - s = e s (no cancellation for z >> 0);         \
        e = inf (z < -88 in float): s = 0 and 1 - s = 1 */                                               \
     if (p->exp_8l && (double)r * 8.0 <= SPLIT_EXP_MAX) {                                                \
         const double e_r = exp(-8.0 * (double)r);                                                       \
@@ -162,7 +165,7 @@ static void forward_rows_##SUFFIX(const plan_t *p, const T *lin, const T *r, int
     }                                                                                                   \
 }                                                                                                       \
 /* gradients of the sources of rows [y0, y1) of image b */                                              \
-static void backward_rows_##SUFFIX(const plan_t *p, const T *lin, const T *r, const T *g, int b,       \
+static void backward_rows_##SUFFIX(const plan_t *p, const T *lin, const T *r, const T *g, int b,        \
                                    int y0, int y1, T *grad_lin, T *grad_r, T *wc, T *dwc) {             \
     const int H = p->H, W = p->W, C = p->C, C1 = C + 1;                                                 \
     const int max_ring = p->ry > p->rx ? p->ry : p->rx;                                                 \
@@ -181,7 +184,7 @@ static void backward_rows_##SUFFIX(const plan_t *p, const T *lin, const T *r, co
             if (y + dy1 > H - 1) dy1 = H - 1 - y;                                                       \
             if (x + dx0 < 0) dx0 = -x;                                                                  \
             if (x + dx1 > W - 1) dx1 = W - 1 - x;                                                       \
-            T gl[64];                                                                                   \
+            T gl[MAX_CHANNELS];                                                                         \
             for (int c = 0; c < C; c++) gl[c] = 0;                                                      \
             T gr = 0;                                                                                   \
             if (C == 3) {                                                                               \
@@ -338,12 +341,14 @@ static int forward_plan_##SUFFIX(const plan_t *p, const T *lin, const T *r, T *o
     return failed;                                                                                      \
 }                                                                                                       \
                                                                                                         \
-/* out (B, H, W, C + 1), zeroed by the caller: the scatter's two sums; 0 on success */                  \
+/* out (B, H, W, C + 1), zeroed by the caller: the scatter's two sums; 0 on success, 1 out of memory,   \
+   2 a channel count outside 1..MAX_CHANNELS */                                                         \
 int dof_scatter_forward_##SUFFIX(const T *lin, const T *r, T *out, int B, int H, int W, int C,          \
                                  int ry, int rx, const double *class_k, const double *class_l,          \
                                  const int *class_ring, int n_classes, const int *offset_class,         \
                                  double radius_sq_offset, int n_threads) {                              \
     plan_t p;                                                                                           \
+    if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
     if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
                   radius_sq_offset)) return 1;                                                          \
     int rc = forward_plan_##SUFFIX(&p, lin, r, out, n_threads);                                         \
@@ -357,6 +362,7 @@ int dof_scatter_backward_##SUFFIX(const T *lin, const T *r, const T *g, T *grad_
                                   const double *class_l, const int *class_ring, int n_classes,          \
                                   const int *offset_class, double radius_sq_offset, int n_threads) {    \
     plan_t p;                                                                                           \
+    if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
     if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
                   radius_sq_offset)) return 1;                                                          \
     const int rows = B * H;                                                                             \
@@ -378,4 +384,4 @@ DEFINE_KERNELS(float, f32, expf)
 DEFINE_KERNELS(double, f64, exp)
 
 /* the largest channel count the backward's per-source accumulator holds */
-int dof_scatter_max_channels(void) { return 64; }
+int dof_scatter_max_channels(void) { return MAX_CHANNELS; }
