@@ -10,7 +10,12 @@ from dofnerf.ops.scatter_reference import scatter_defocus_reference
 
 F64 = torch.float64
 
-needs_kernel = pytest.mark.skipif(not native.native_available(), reason=native.native_status())
+@pytest.fixture
+def needs_kernel():
+    """Skip without the compiled kernel (asked at test time, after conftest points its build at the
+    test run's cache, never at collection)."""
+    if not native.native_available():
+        pytest.skip(native.native_status())
 
 
 @pytest.fixture
@@ -35,7 +40,7 @@ def _run(rad, S, **kw):
     return y.detach(), a.grad, b.grad
 
 
-@needs_kernel
+@pytest.mark.usefixtures("needs_kernel")
 @pytest.mark.parametrize("shape", [(1, 75, 41, 3), (5, 20, 23, 3), (2, 40, 30, 5)])
 def test_same_bits_on_any_thread_count(monkeypatch, shape):
     """Images taller than the band (75, 40 rows: banded forward) and a batch of small ones (threads over
@@ -51,7 +56,7 @@ def test_same_bits_on_any_thread_count(monkeypatch, shape):
             assert torch.equal(x, y)
 
 
-@needs_kernel
+@pytest.mark.usefixtures("needs_kernel")
 @pytest.mark.parametrize("blades", [None, 6])
 def test_tall_image_matches_reference(monkeypatch, blades):
     """The banded forward (bands of 32 source rows, each with its reach of rows above and below) and the
@@ -69,7 +74,7 @@ def test_tall_image_matches_reference(monkeypatch, blades):
     torch.testing.assert_close(grad_S, b.grad, rtol=0, atol=1e-10)
 
 
-@needs_kernel
+@pytest.mark.usefixtures("needs_kernel")
 def test_float32_agrees_with_the_torch_path():
     rad, S = _inputs(3, 2, 24, 24, 3, max_r=5.9)
     ours = _run(rad, S)
@@ -80,7 +85,7 @@ def test_float32_agrees_with_the_torch_path():
         torch.testing.assert_close(x, y, rtol=1e-5, atol=1e-6)
 
 
-@needs_kernel
+@pytest.mark.usefixtures("needs_kernel")
 def test_one_sided_gradients_equal_the_full_ones():
     """The backward with one input's gradient only (the lens search's and the in-focus paths') gives
     that gradient as the backward with both."""
@@ -179,7 +184,7 @@ def test_a_folder_others_can_write_to_is_not_loaded_from(monkeypatch, tmp_path, 
     assert str(tmp_path / "tmp") in native.native_status()
 
 
-@needs_kernel
+@pytest.mark.usefixtures("needs_kernel")
 def test_the_kernel_refuses_a_channel_count_it_cannot_hold():
     """MAX_CHANNELS in the C file guards the backward's local array even when called directly."""
     lib = native._load()[0]

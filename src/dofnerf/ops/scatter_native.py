@@ -9,22 +9,23 @@ on the shapes only, not on the thread count.
 
 Why a kernel: the torch path visits every offset of the call's reach for every pixel as whole-tensor
 operations; the kernel visits only each source's own window (a pixel of radius 0.3 costs 3 x 3 however
-large the reach) and computes each source's weights once per offset class. On a 24 px training patch
-at reach 6 forward + backward is several times faster (docs/benchmarks.md, "Scatter operator").
+large the reach), computes each source's weights once per offset class, and for the round aperture
+with one exponential per source. It is faster at every size and radius of the scatter benchmark (a 32
+px patch at max radius 5, forward + backward: about 2.5x; docs/benchmarks.md, "Scatter operator").
 
 Build: on first use the C file is compiled with the system C compiler (``$CC`` or ``cc``; ``-O3
 -shared -fPIC -pthread``) into ``$DOFNERF_NATIVE_CACHE`` or ``~/.cache/dofnerf/native`` (a file named by
 the hash of the source, compiler and flags, written atomically; a folder that another user owns or can
 write to is refused, and a per-user folder under the temporary directory is tried next), then loaded
-with ctypes. If no compiler
-is found or the build fails, :func:`native_status` says why and ``auto`` falls back to the torch path.
-``DOFNERF_SCATTER=torch`` (or ``scatter_defocus(..., backend="torch")``) turns the kernel off.
+with ctypes. If no compiler is found or the build fails, one ``notice:`` line on stderr and
+:func:`native_status` say why, and ``auto`` falls back to the torch path. ``DOFNERF_SCATTER=torch`` (or ``scatter_defocus(..., backend="torch")``) turns the kernel off.
 """
 
 from __future__ import annotations
 
 import ctypes
 import functools
+import getpass
 import hashlib
 import os
 import platform
@@ -56,10 +57,6 @@ the calling thread only: starting threads (and sharing the cores with torch's id
 more than they save on a training patch. Crossover measured on machine A (2 cores), forward + backward:
 a 24 px patch at reach 7 (130k visits) 0.42 ms on one thread against 0.63 ms on two, a 32 px patch at
 reach 7 (230k) 0.97 against 0.85 ms, 48 px at reach 9 (830k) 2.2 against 1.6 ms."""
-
-_ENTRY_POINTS = ("dof_scatter_forward_f32", "dof_scatter_forward_f64", "dof_scatter_backward_f32",
-                 "dof_scatter_backward_f64", "dof_scatter_max_channels")
-
 
 def _cache_dir() -> Path:
     env = os.environ.get("DOFNERF_NATIVE_CACHE")
@@ -131,7 +128,7 @@ def _load() -> tuple[ctypes.CDLL | None, str]:
     key.update(SOURCE.read_bytes())
     key.update(" ".join((cc, _compiler_version(cc), *CFLAGS, platform.machine(), platform.system())).encode())
     name = f"scatter-{key.hexdigest()[:16]}.so"
-    user = os.getuid() if hasattr(os, "getuid") else os.getlogin()
+    user = os.getuid() if hasattr(os, "getuid") else getpass.getuser()
     candidates = [_cache_dir() / name, Path(tempfile.gettempdir()) / f"dofnerf-native-{user}" / name]
     errors = []
     for target in candidates:
