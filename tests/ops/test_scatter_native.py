@@ -5,7 +5,8 @@ import pytest
 import torch
 
 import dofnerf.ops.scatter_native as native
-from dofnerf.ops.scatter import resolve_backend, scatter_defocus
+from dofnerf.errors import ConfigError
+from dofnerf.ops.scatter import backend_setting, resolve_backend, scatter_defocus
 from dofnerf.ops.scatter_reference import scatter_defocus_reference
 
 F64 = torch.float64
@@ -111,7 +112,7 @@ def test_no_compiler_falls_back_to_torch(monkeypatch, fresh_load, capsys):
     with pytest.raises(RuntimeError, match="native.*no C compiler"):
         scatter_defocus(rad, S, gamma=2, backend="native")
     monkeypatch.setenv("DOFNERF_SCATTER", "native")
-    with pytest.raises(RuntimeError, match="DOFNERF_SCATTER=native"):
+    with pytest.raises(ConfigError, match="DOFNERF_SCATTER=native"):  # a user's setting: one error line
         scatter_defocus(rad, S, gamma=2)
 
 
@@ -149,8 +150,12 @@ def test_backend_names_are_checked(monkeypatch):
     with pytest.raises(ValueError, match="backend must be one of auto, native, torch, got 'fast'"):
         scatter_defocus(rad, S, gamma=2, backend="fast")
     monkeypatch.setenv("DOFNERF_SCATTER", "gpu")
-    with pytest.raises(ValueError, match="DOFNERF_SCATTER must be one of"):
+    with pytest.raises(ConfigError, match="DOFNERF_SCATTER must be one of auto, native, torch, got 'gpu'"):
         scatter_defocus(rad, S, gamma=2)
+    with pytest.raises(ConfigError, match="got 'gpu'"):
+        backend_setting()
+    monkeypatch.setenv("DOFNERF_SCATTER", "torch")
+    assert backend_setting() == "torch"
 
 
 def test_too_many_channels_use_the_torch_path(monkeypatch):

@@ -64,6 +64,8 @@ import os
 import torch
 from torch import Tensor
 
+from dofnerf.errors import ConfigError
+
 from .optics import polygon_aperture_factor
 
 __all__ = [
@@ -77,6 +79,7 @@ __all__ = [
     "MAX_DEFOCUS_RADIUS",
     "CHUNK_ELEMENTS",
     "SCATTER_BACKENDS",
+    "backend_setting",
     "resolve_backend",
 ]
 
@@ -433,17 +436,31 @@ SCATTER_BACKENDS = ("auto", "native", "torch")
 variable ``DOFNERF_SCATTER`` (unset: ``auto``)."""
 
 
+def backend_setting() -> str:
+    """The ``DOFNERF_SCATTER`` setting (``auto`` when unset), checked: a ConfigError naming the variable
+    for an unknown name. Training calls it at start, so a typo fails before any step, not at the
+    switch to the joint phase."""
+    value = os.environ.get("DOFNERF_SCATTER", "auto") or "auto"
+    if value not in SCATTER_BACKENDS:
+        raise ConfigError(f"DOFNERF_SCATTER must be one of {', '.join(SCATTER_BACKENDS)}, got {value!r}")
+    return value
+
+
 def resolve_backend(backend: str | None, device: torch.device, channels: int) -> str:
     """``native`` or ``torch`` for a call on ``device`` with ``channels`` channels (see
-    :data:`SCATTER_BACKENDS`). ValueError for an unknown name; RuntimeError when ``native`` is asked for
-    and cannot run (a CUDA tensor, too many channels, no compiler: the message says which)."""
+    :data:`SCATTER_BACKENDS`). For the ``backend`` argument: ValueError for an unknown name,
+    RuntimeError when ``native`` is asked for and cannot run (a CUDA tensor, too many channels, no
+    compiler: the message says which). For ``DOFNERF_SCATTER`` (a user's setting) both are a
+    :class:`~dofnerf.errors.ConfigError` naming the variable, which the command-line tools print as one
+    line."""
     from . import scatter_native
 
     source = "backend"
     if backend is None:
         backend, source = os.environ.get("DOFNERF_SCATTER", "auto") or "auto", "DOFNERF_SCATTER"
     if backend not in SCATTER_BACKENDS:
-        raise ValueError(f"{source} must be one of {', '.join(SCATTER_BACKENDS)}, got {backend!r}")
+        message = f"{source} must be one of {', '.join(SCATTER_BACKENDS)}, got {backend!r}"
+        raise ConfigError(message) if source == "DOFNERF_SCATTER" else ValueError(message)
     if backend == "torch":
         return "torch"
     problem = None
@@ -456,7 +473,8 @@ def resolve_backend(backend: str | None, device: torch.device, channels: int) ->
     if problem is None:
         return "native"
     if backend == "native":
-        raise RuntimeError(f"{source}=native: {problem}")
+        message = f"{source}=native: {problem}"
+        raise ConfigError(message) if source == "DOFNERF_SCATTER" else RuntimeError(message)
     return "torch"
 
 

@@ -27,6 +27,7 @@ from dofnerf.dof.lens import LensParams
 from dofnerf.dof.schedule import JOINT, phase_at
 from dofnerf.dof.units import k_factor_for_units
 from dofnerf.errors import DofnerfError
+from dofnerf.ops.scatter import backend_setting
 from dofnerf.runs.scores import psnr_from_mse
 from dofnerf.train.ema import ParameterEMA
 from dofnerf.train.lens_search import initial_lens_values, max_radius_px, search_lens
@@ -78,6 +79,7 @@ class DofNerfModule(L.LightningModule):
                 group_of_image=lens_group_of_image,
                 focus_param=str(lens.focus_param),
             )
+            backend_setting()  # a bad DOFNERF_SCATTER fails here, not at the first scatter
             self.head = ScatterHead(
                 gamma=float(method.gamma),
                 units=method.units,
