@@ -1,6 +1,9 @@
 """The compiled scatter kernel: threads and bands give the same bits, the reference on tall images,
 the build into its cache, and the fallback to the torch path without a compiler."""
 
+import os
+from pathlib import Path
+
 import pytest
 import torch
 
@@ -203,3 +206,56 @@ def test_the_kernel_refuses_a_channel_count_it_cannot_hold():
         native._check_rc(rc)
     with pytest.raises(MemoryError):
         native._check_rc(1)
+
+
+ASAN_SCRIPT = r'''
+import ctypes, sys, torch
+import dofnerf.ops.scatter_native as sn
+lib = ctypes.CDLL(sys.argv[1]); sn._declare(lib)
+sn._load = lambda: (lib, "AddressSanitizer build")
+from dofnerf.ops.scatter import scatter_defocus
+from dofnerf.ops.scatter_reference import scatter_defocus_reference
+torch.manual_seed(0)
+# (B, H, W, C, largest |S|, blades): patches, tall images (bands), one pixel, one row, radii past the image
+# and past the split exponent's range (r = 100: one exponential per class)
+cases = [(1, 24, 24, 3, 5.5, None), (3, 40, 37, 6, 7.2, None), (2, 70, 50, 3, 3.3, 6), (1, 5, 5, 3, 20.0, None),
+         (1, 1, 1, 3, 2.5, None), (2, 1, 9, 1, 3.0, None), (1, 97, 3, 2, 40.0, 5), (1, 66, 40, 3, 100.0, None)]
+sn.SINGLE_THREAD_WORK = 0
+for threads in (1, 3):
+    torch.set_num_threads(threads)
+    for dtype in (torch.float32, torch.float64):
+        for B, H, W, C, rmax, blades in cases:
+            rad = torch.rand(B, H, W, C, dtype=dtype).requires_grad_()
+            d = ((torch.rand(B, H, W, dtype=dtype) * 2 - 1) * rmax).requires_grad_()
+            y = scatter_defocus(rad, d, gamma=2.0, blades=blades, backend="native")
+            y.square().sum().backward()
+            if dtype == torch.float64 and B * H * W <= 2000:
+                ref = scatter_defocus_reference(rad.detach(), d.detach(), gamma=2.0, blades=blades)
+                assert torch.allclose(y.detach(), ref, atol=1e-10), (B, H, W, C, rmax, blades)
+print("clean")
+'''
+
+
+@pytest.mark.slow
+def test_the_kernel_is_clean_under_address_sanitizer(tmp_path):
+    """The kernel built with -fsanitize=address runs forward and backward on the hard shapes with 1 and 3
+    threads: any out-of-bounds read or write ends the process with AddressSanitizer's report."""
+    import subprocess
+    import sys
+
+    cc = native._compiler()
+    if cc is None:
+        pytest.skip("no C compiler")
+    runtime = subprocess.run([cc, "-print-file-name=libasan.so"], capture_output=True, text=True).stdout.strip()
+    if not runtime or not Path(runtime).is_file():
+        pytest.skip("no AddressSanitizer runtime (libasan) for this compiler")
+    lib = tmp_path / "scatter_asan.so"
+    build = subprocess.run([cc, "-O1", "-g", "-fsanitize=address", "-fno-omit-frame-pointer", "-shared", "-fPIC",
+                            "-pthread", "-o", str(lib), str(native.SOURCE), "-lm"], capture_output=True, text=True)
+    if build.returncode != 0:
+        pytest.skip(f"the AddressSanitizer build failed: {build.stderr.strip()[-300:]}")
+    script = tmp_path / "asan_check.py"
+    script.write_text(ASAN_SCRIPT)
+    env = {**os.environ, "LD_PRELOAD": str(Path(runtime).resolve()), "ASAN_OPTIONS": "detect_leaks=0"}
+    run = subprocess.run([sys.executable, str(script), str(lib)], capture_output=True, text=True, env=env, timeout=600)
+    assert run.returncode == 0 and run.stdout.strip().endswith("clean"), run.stderr[-3000:]
