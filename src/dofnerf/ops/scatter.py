@@ -457,10 +457,9 @@ def resolve_backend(backend: str | None, device: torch.device, channels: int) ->
 
     source = "backend"
     if backend is None:
-        backend, source = os.environ.get("DOFNERF_SCATTER", "auto") or "auto", "DOFNERF_SCATTER"
-    if backend not in SCATTER_BACKENDS:
-        message = f"{source} must be one of {', '.join(SCATTER_BACKENDS)}, got {backend!r}"
-        raise ConfigError(message) if source == "DOFNERF_SCATTER" else ValueError(message)
+        backend, source = backend_setting(), "DOFNERF_SCATTER"
+    elif backend not in SCATTER_BACKENDS:
+        raise ValueError(f"backend must be one of {', '.join(SCATTER_BACKENDS)}, got {backend!r}")
     if backend == "torch":
         return "torch"
     problem = None
