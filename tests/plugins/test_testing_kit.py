@@ -11,6 +11,7 @@ from dofnerf.testing import (
     BackboneContract,
     check_backbone,
     check_eval_determinism,
+    check_inference_render,
     check_forward,
     check_gradients,
     check_param_groups,
@@ -86,6 +87,26 @@ class DoesNotLearn(NeRFBackbone):
         return out
 
 
+class CachesInEval(NeRFBackbone):
+    """Keeps a tensor made in its first forward pass (a lazily built colour scale) and multiplies every
+    later render by it: made under inference mode, it cannot be saved for a training step's backward."""
+
+    def forward(self, rays, *, training=False):
+        out = super().forward(rays, training=training)
+        if not hasattr(self, "_scale"):
+            self._scale = torch.full((1, 3), 0.5)
+        out.rgb = out.rgb * self._scale
+        return out
+
+
+class InferenceOutputs(NeRFBackbone):
+    """Returns the inference-mode render itself (an inference tensor) from render_rays_inference."""
+
+    def render_rays_inference(self, rays, chunk=4096):
+        with torch.inference_mode():
+            return self.render_rays_chunked(rays, chunk=chunk)
+
+
 class NeedsUnknownKey(NeRFBackbone):
     required_batch_keys = ("lidar",)
 
@@ -100,6 +121,8 @@ class NeedsUnknownKey(NeRFBackbone):
         (WrongShape, check_forward, r"rgb has shape \(48, 2\); expected \(48, 3\)"),
         (NanGradient, check_gradients, r"\[gradients\] gradient of .* NaN"),
         (DoesNotLearn, check_training_step, r"\[training_step\] .* did not lower the loss"),
+        (CachesInEval, check_inference_render, r"\[inference_render\] a training step after render_rays_inference failed"),
+        (InferenceOutputs, check_inference_render, r"\[inference_render\] render_rays_inference returned rgb as an inference tensor"),
         (NeedsUnknownKey, check_training_step, r"required batch key 'lidar'"),
     ],
 )

@@ -32,7 +32,7 @@ def render_image(backbone: Backbone, rays: Rays, height: int, width: int, *, chu
     was_training = backbone.training
     backbone.eval()
     try:
-        out = backbone.render_rays_chunked(rays, chunk=chunk)
+        out = backbone.render_rays_inference(rays, chunk=chunk)
     finally:
         backbone.train(was_training)
     return {
@@ -166,7 +166,7 @@ def evaluate_stats(module, scene) -> dict:
     rays = image_rays(scene, index).to(module.device)
     with torch.no_grad():
         module.backbone.eval()
-        out = module.backbone.render_rays_chunked(rays, chunk=STATS_CHUNK_RAYS)
+        out = module.backbone.render_rays_inference(rays, chunk=STATS_CHUNK_RAYS)
     return dict(out.stats)
 
 

@@ -22,6 +22,8 @@ What is checked (against :mod:`dofnerf.api`):
   left out, no frozen one);
 - evaluation is deterministic: two ``training=False`` renders of the same rays are identical, and the
   chunked render (``render_rays_chunked``) equals one unchunked render;
+- ``render_rays_inference`` (inference mode) equals the chunked render, returns ordinary tensors, and
+  a training step still works after it (no tensor made in inference mode kept for training);
 - a smoke training step (Adam over the parameter groups, photometric loss plus ``extra_losses``) lowers
   the loss on a fixed batch, without and with the DoF plug-in (lens parameters + scatter head over a
   patch, :func:`dofnerf.ops.scatter.scatter_defocus`); with DoF, gradients also reach the lens.
@@ -269,6 +271,35 @@ def check_eval_determinism(factory: Factory, scene_info: SceneInfo = DEFAULT_SCE
             _fail("chunked_render", f"{name}: render_rays_chunked(chunk={chunk}) differs from one render by {diff}")
 
 
+def check_inference_render(factory: Factory, scene_info: SceneInfo = DEFAULT_SCENE, *, n: int = 40, chunk: int = 7,
+                           extra_batch: Optional[Mapping[str, Any]] = None) -> None:
+    """``render_rays_inference`` equals ``render_rays_chunked`` and returns ordinary tensors, and a training
+    step (forward, extra losses, backward) works after it: the framework renders test views and the lens
+    search's evidence that way between training steps, so a backbone that kept a tensor made during an
+    inference-mode forward (a lazily filled cache) would fail here, not in the middle of a run."""
+    torch.manual_seed(0)
+    backbone = factory(scene_info).eval()
+    rays = make_random_rays(scene_info, n, seed=3)
+    got = backbone.render_rays_inference(rays, chunk=chunk)  # first: a cache would be made in inference mode
+    with torch.no_grad():
+        expected = backbone.render_rays_chunked(rays, chunk=chunk)
+    for name in ("rgb", "disparity", "acc"):
+        a, b = getattr(got, name), getattr(expected, name)
+        if a.is_inference():
+            _fail("inference_render", f"render_rays_inference returned {name} as an inference tensor")
+        diff = float((a - b).abs().max())
+        if diff > CHUNK_ATOL:
+            _fail("inference_render", f"{name}: render_rays_inference differs from render_rays_chunked by {diff}")
+    backbone.train()
+    train_rays = make_camera_rays(scene_info, image_index=1)
+    extra = _extra_batch(backbone, scene_info, extra_batch)
+    try:
+        parts = _training_step_losses(backbone, train_rays, target_colours(train_rays), extra, 0)
+        sum(parts.values()).backward()
+    except RuntimeError as error:
+        _fail("inference_render", f"a training step after render_rays_inference failed: {error}")
+
+
 def _training_step_losses(backbone: Backbone, rays: Rays, target: Tensor, extra: dict, step: int, dof=None) -> dict:
     out = backbone(rays, training=backbone.training)
     colours = out.supervised_rgbs()
@@ -367,6 +398,7 @@ def check_backbone(
     check_gradients(factory, scene_info)
     groups = check_param_groups(factory, scene_info)
     check_eval_determinism(factory, scene_info)
+    check_inference_render(factory, scene_info, extra_batch=extra_batch)
     report: dict[str, Any] = {"param_groups": groups}
     report["train"] = check_training_step(factory, scene_info, dof=False, extra_batch=extra_batch)
     if dof:
@@ -404,6 +436,9 @@ class BackboneContract:
 
     def test_contract_eval_determinism_and_chunking(self):
         check_eval_determinism(self._factory(), self.scene_info)
+
+    def test_contract_inference_render(self):
+        check_inference_render(self._factory(), self.scene_info, extra_batch=self.extra_batch)
 
     def test_contract_training_step(self):
         check_training_step(self._factory(), self.scene_info, dof=False, extra_batch=self.extra_batch)

@@ -73,7 +73,7 @@ def lens_evidence(module, scene, patch_size: int, patches: int,
     evidence = {}
     for index in (scene.train_ids.tolist() if images is None else images):
         rays = image_rays(scene, index)
-        out = module.backbone.render_rays_chunked(rays[sel].to(module.device), chunk=chunk)
+        out = module.backbone.render_rays_inference(rays[sel].to(module.device), chunk=chunk)
         disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=module.scene_info.ndc_near)
         evidence[int(index)] = ImageEvidence(
             sharp=out.rgb.reshape(M, P, P, 3).float().cpu(),
