@@ -159,7 +159,7 @@ def test_log_parametrisation_round_trip_and_zero_guard():
     legacy = LensParams(2, init_K=torch.tensor([5.0, 20.0]), aperture_param="log", k_factor=10.0)
     torch.testing.assert_close(legacy.K(), torch.tensor([5.0, 20.0]), rtol=1e-5, atol=0.0)
     legacy.set_values(torch.tensor([1]), K=torch.tensor([7.0]))
-    assert float(legacy.K()[1]) == pytest.approx(7.0, rel=1e-5)
+    assert float(legacy.K()[1].detach()) == pytest.approx(7.0, rel=1e-5)
     with pytest.raises(ValueError, match="aperture_param"):
         LensParams(1, aperture_param="tanh")
 

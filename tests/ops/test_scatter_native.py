@@ -192,6 +192,44 @@ def test_a_folder_others_can_write_to_is_not_loaded_from(monkeypatch, tmp_path, 
     assert str(tmp_path / "tmp") in native.native_status()
 
 
+def _composed(rad, S, gamma, blades=None):
+    """The op as the torch path composes it around the kernel's sums: power, sums, root as tensor ops."""
+    from dofnerf.ops.scatter import _check_inputs, _from_linear, _plan_for, _to_linear
+
+    aperture, ry, rx = _plan_for(S, _check_inputs(rad, S, gamma, blades, 0.0), blades, 0.0)
+    acc = native.native_accumulate(_to_linear(rad, gamma), S.abs(), aperture, ry, rx)
+    C = rad.shape[-1]
+    return _from_linear(acc[..., :C], acc[..., C:], gamma)
+
+
+@pytest.mark.usefixtures("needs_kernel")
+@pytest.mark.parametrize("dtype", [torch.float32, F64])
+@pytest.mark.parametrize("gamma", [1.0, 2.0, 4.0, 2.2, 0.5])
+def test_the_fused_op_equals_power_sums_and_root_composed(dtype, gamma):
+    """The one-call op (power, sums and root in the kernel) against the same sums with the power and
+    the root as tensor operations: values and both gradients, on a patch with black pixels (the radiance
+    floor of gamma < 1), an all-black band (the root floor: no gradient below it) and radii of 0."""
+    rad, S = _inputs(5, 2, 16, 18, 3, max_r=4.5, dtype=dtype)
+    # a black band of 8 columns with radii under 1 px: the windows of its first 3 columns hold black
+    # sources only (the largest radius outside, 4.5 px, reaches 5 columns into it)
+    rad[0, :, :8] = 0.0
+    S[0, :, :8] = S[0, :, :8].clamp(-0.8, 0.8)
+    rad[1, 8, ::3, 1] = 0.0
+    S[1, 4, ::2] = 0.0
+    weights = torch.linspace(-1, 1, rad.numel(), dtype=dtype).reshape(rad.shape)
+    results = []
+    for op in (lambda a, b: scatter_defocus(a, b, gamma=gamma, backend="native"), lambda a, b: _composed(a, b, gamma)):
+        a, b = rad.clone().requires_grad_(), S.clone().requires_grad_()
+        y = op(a, b)
+        (y * weights).sum().backward()
+        results.append((y.detach(), a.grad, b.grad))
+    tol = dict(rtol=1e-5, atol=1e-6) if dtype == torch.float32 else dict(rtol=1e-10, atol=1e-12)
+    for fused, composed in zip(*results):
+        # finite: without the root floor, x^(1/gamma) at x = 0 gives 0 / 0 in the backward
+        assert torch.isfinite(fused).all()
+        torch.testing.assert_close(fused, composed, **tol)
+
+
 @pytest.mark.usefixtures("needs_kernel")
 def test_the_kernel_refuses_a_channel_count_it_cannot_hold():
     """MAX_CHANNELS in the C file guards the backward's local array even when called directly."""
@@ -202,6 +240,11 @@ def test_the_kernel_refuses_a_channel_count_it_cannot_hold():
     args = native._plan_args(lin.shape, 1, 1, (None, 0.0), 1)
     rc = lib.dof_scatter_forward_f32(lin.data_ptr(), r.data_ptr(), out.data_ptr(), *args)
     assert rc == 2 and torch.equal(out, torch.zeros_like(out))
+    y = torch.zeros(1, 4, 4, C)
+    rc = lib.dof_defocus_forward_f32(lin.data_ptr(), r.data_ptr(), torch.empty_like(lin).data_ptr(),
+                                     torch.empty_like(r).data_ptr(), out.data_ptr(), y.data_ptr(), 2.0, 1e-5, 1e-10,
+                                     *args)
+    assert rc == 2 and torch.equal(y, torch.zeros_like(y))
     with pytest.raises(ValueError, match="takes 1 to 64 channels"):
         native._check_rc(rc)
     with pytest.raises(MemoryError):
@@ -229,6 +272,9 @@ for threads in (1, 3):
             d = ((torch.rand(B, H, W, dtype=dtype) * 2 - 1) * rmax).requires_grad_()
             y = scatter_defocus(rad, d, gamma=2.0, blades=blades, backend="native")
             y.square().sum().backward()
+            lin, r = rad.detach().square().requires_grad_(), d.detach().abs().requires_grad_()
+            aperture, ry, rx = (None if blades is None else blades, 0.0), min(int(rmax) + 1, H - 1), min(int(rmax) + 1, W - 1)
+            sn.native_accumulate(lin, r, aperture, ry, rx).square().sum().backward()  # the sums-only entry points
             if dtype == torch.float64 and B * H * W <= 2000:
                 ref = scatter_defocus_reference(rad.detach(), d.detach(), gamma=2.0, blades=blades)
                 assert torch.allclose(y.detach(), ref, atol=1e-10), (B, H, W, C, rmax, blades)

@@ -80,7 +80,7 @@ class ScatterHead:
         # One call for all colours: the weights depend on the radius only (shared, since every colour is
         # scattered with the final disparity), so stacking along channels is exact and computes each
         # weight map once instead of once per colour.
-        stacked = torch.cat([colours[n] for n in names], dim=-1)
+        stacked = colours[names[0]] if len(names) == 1 else torch.cat([colours[n] for n in names], dim=-1)
         if in_focus:
             # In-focus skip with a live lens gradient: the forward value is the unblurred colour (as
             # when skipped), d/d(colour) the identity, and d/d(radius) that of the scatter at this
@@ -92,6 +92,9 @@ class ScatterHead:
             blurred = stacked + (blurred - blurred.detach())
         else:
             blurred = scatter_defocus(stacked, radius, gamma=self.gamma, blades=self.blades, rotation=self.rotation)
-        for i, name in enumerate(names):
-            out[name] = blurred[..., 3 * i : 3 * i + 3]
+        if len(names) == 1:  # no copy and no slice node for the usual single colour
+            out[names[0]] = blurred
+        else:
+            for i, name in enumerate(names):
+                out[name] = blurred[..., 3 * i : 3 * i + 3]
         return out, radius, not in_focus

@@ -521,14 +521,13 @@ def scatter_defocus(
     max_radius = _check_inputs(radiance, defocus, gamma, blades, rotation)
     gamma = float(gamma)
     aperture, reach_y, reach_x = _plan_for(defocus, max_radius, blades, rotation)
-    linear = _to_linear(radiance, gamma)
     C = radiance.shape[-1]
     if resolve_backend(backend, radiance.device, C) == "native":
-        from .scatter_native import native_accumulate
+        from .scatter_native import native_scatter_defocus
 
-        acc = native_accumulate(linear, defocus.abs(), aperture, reach_y, reach_x)
-    else:
-        acc = _ScatterAccumulate.apply(linear, defocus.abs(), aperture, reach_y, reach_x)
+        return native_scatter_defocus(radiance, defocus, gamma, aperture, reach_y, reach_x)
+    linear = _to_linear(radiance, gamma)
+    acc = _ScatterAccumulate.apply(linear, defocus.abs(), aperture, reach_y, reach_x)
     return _from_linear(acc[..., :C], acc[..., C:], gamma)
 
 

@@ -18,6 +18,10 @@
  * a gather per source (each gradient element written by one thread, its window in a fixed order).
  * Threads: POSIX threads started per call (the caller asks for one thread on small inputs).
  *
+ * Entry points: dof_scatter_forward / dof_scatter_backward (the sums alone) and dof_defocus_forward /
+ * dof_defocus_backward (the whole op: the gamma power before the sums, the normalisation and the root
+ * after them, with the floors of scatter.py passed in).
+ *
  * Numerical notes: the sigmoid is 1 / (1 + exp(-z)); for z far below 0, exp(-z) overflows to inf and the
  * weight is exactly 0 (the torch path gives a subnormal instead: a difference under 1e-38). 1 - s is
  * computed as 1 / (1 + exp(z)), not as 1 - s (no cancellation for z >> 0). RADIUS_SQ_OFFSET is passed
@@ -77,7 +81,7 @@ static int window_of(double r, int max_ring) {
     return h < max_ring ? h : max_ring;
 }
 
-#define DEFINE_KERNELS(T, SUFFIX, EXP)                                                                  \
+#define DEFINE_KERNELS(T, SUFFIX, EXP, POW, SQRT, FABS)                                                                  \
                                                                                                         \
 /* weights (and d/dr) of the classes a source of radius r reaches: wc[c], dwc[c] for c < returned n */  \
 static int class_weights_##SUFFIX(const plan_t *p, T r, int h, T *wc, T *dwc) {                         \
@@ -356,6 +360,21 @@ int dof_scatter_forward_##SUFFIX(const T *lin, const T *r, T *out, int B, int H,
     return rc;                                                                                          \
 }                                                                                                       \
                                                                                                         \
+static int backward_plan_##SUFFIX(const plan_t *p, const T *lin, const T *r, const T *g, T *grad_lin,     \
+                                  T *grad_r, int n_threads) {                                           \
+    const int rows = p->B * p->H;                                                                       \
+    if (n_threads < 1) n_threads = 1;                                                                   \
+    if (n_threads > rows) n_threads = rows;                                                             \
+    if (n_threads > MAX_THREADS) n_threads = MAX_THREADS;                                               \
+    task_##SUFFIX tasks[MAX_THREADS];                                                                   \
+    for (int i = 0; i < n_threads; i++) {                                                               \
+        task_##SUFFIX t = {p, lin, r, g, NULL, grad_lin, grad_r, 0, 0, NULL, 0, 0, 0,                   \
+                           (int)((long)rows * i / n_threads), (int)((long)rows * (i + 1) / n_threads), 0};\
+        tasks[i] = t;                                                                                   \
+    }                                                                                                   \
+    return run_tasks_##SUFFIX(tasks, n_threads, backward_task_##SUFFIX);                                \
+}                                                                                                       \
+                                                                                                        \
 /* grad_lin (B, H, W, C) and grad_r (B, H, W), either NULL when not needed, from g (B, H, W, C + 1) */  \
 int dof_scatter_backward_##SUFFIX(const T *lin, const T *r, const T *g, T *grad_lin, T *grad_r,         \
                                   int B, int H, int W, int C, int ry, int rx, const double *class_k,    \
@@ -365,23 +384,98 @@ int dof_scatter_backward_##SUFFIX(const T *lin, const T *r, const T *g, T *grad_
     if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
     if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
                   radius_sq_offset)) return 1;                                                          \
-    const int rows = B * H;                                                                             \
-    if (n_threads < 1) n_threads = 1;                                                                   \
-    if (n_threads > rows) n_threads = rows;                                                             \
-    if (n_threads > MAX_THREADS) n_threads = MAX_THREADS;                                               \
-    task_##SUFFIX tasks[MAX_THREADS];                                                                   \
-    for (int i = 0; i < n_threads; i++) {                                                               \
-        task_##SUFFIX t = {&p, lin, r, g, NULL, grad_lin, grad_r, 0, 0, NULL, 0, 0, 0,                  \
-                           (int)((long)rows * i / n_threads), (int)((long)rows * (i + 1) / n_threads), 0};\
-        tasks[i] = t;                                                                                   \
-    }                                                                                                   \
-    int rc = run_tasks_##SUFFIX(tasks, n_threads, backward_task_##SUFFIX);                              \
+    int rc = backward_plan_##SUFFIX(&p, lin, r, g, grad_lin, grad_r, n_threads);                        \
     free(p.exp_8l);                                                                                     \
     return rc;                                                                                          \
+}                                                                                                       \
+                                                                                                        \
+/* The whole op (scatter.py's scatter_defocus) in one call: lin = radiance^gamma (radiance clamped at   \
+ * lin_floor first when gamma < 1), r = |S|, acc = the two sums (zeroed here), and                      \
+ * out = max(num / den, root_floor)^(1 / gamma) (no clamp for gamma == 1): the power, the sums and the  \
+ * root without a tensor operation between them. lin, r and acc are kept for the backward. */           \
+int dof_defocus_forward_##SUFFIX(const T *radiance, const T *S, T *lin, T *r, T *acc, T *out,           \
+                                 double gamma, double lin_floor, double root_floor,                     \
+                                 int B, int H, int W, int C, int ry, int rx, const double *class_k,     \
+                                 const double *class_l, const int *class_ring, int n_classes,           \
+                                 const int *offset_class, double radius_sq_offset, int n_threads) {     \
+    plan_t p;                                                                                           \
+    if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
+    if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
+                  radius_sq_offset)) return 1;                                                          \
+    const size_t pixels = (size_t)B * H * W, n = pixels * C;                                            \
+    const T g = (T)gamma, lf = (T)lin_floor, rf = (T)root_floor, inv_g = (T)(1.0 / gamma);              \
+    for (size_t i = 0; i < n; i++) {                                                                    \
+        const T x = radiance[i];                                                                        \
+        lin[i] = gamma == 1.0 ? x : gamma == 2.0 ? x * x : gamma < 1.0 ? POW(x > lf ? x : lf, g) : POW(x, g);\
+    }                                                                                                   \
+    for (size_t i = 0; i < pixels; i++) r[i] = FABS(S[i]);                                              \
+    memset(acc, 0, sizeof(T) * pixels * (size_t)(C + 1));                                              \
+    int rc = forward_plan_##SUFFIX(&p, lin, r, acc, n_threads);                                         \
+    free(p.exp_8l);                                                                                     \
+    if (rc) return rc;                                                                                  \
+    for (size_t i = 0; i < pixels; i++) {                                                               \
+        const T *a = acc + i * (size_t)(C + 1);                                                         \
+        const T den = a[C];                                                                             \
+        for (int c = 0; c < C; c++) {                                                                   \
+            const T x = a[c] / den;                                                                     \
+            out[i * C + c] = gamma == 1.0 ? x : gamma == 2.0 ? SQRT(x > rf ? x : rf) : POW(x > rf ? x : rf, inv_g);\
+        }                                                                                               \
+    }                                                                                                   \
+    return 0;                                                                                           \
+}                                                                                                       \
+                                                                                                        \
+/* Gradients of dof_defocus_forward (its inputs and what it kept, out its output): grad_radiance        \
+ * (B, H, W, C) and grad_S (B, H, W), either NULL when not needed, from grad_out (B, H, W, C); g_acc a   \
+ * (B, H, W, C + 1) work buffer. The clamps pass no gradient below their floor (as torch's clamp_min);  \
+ * d|S|/dS = sign(S), 0 at 0 (as torch's abs). */                                                      \
+int dof_defocus_backward_##SUFFIX(const T *radiance, const T *S, const T *lin, const T *r,              \
+                                  const T *acc, const T *out, const T *grad_out, T *g_acc,              \
+                                  T *grad_radiance, T *grad_S, double gamma, double lin_floor,          \
+                                  double root_floor, int B, int H, int W, int C, int ry, int rx,        \
+                                  const double *class_k, const double *class_l, const int *class_ring,  \
+                                  int n_classes, const int *offset_class, double radius_sq_offset,      \
+                                  int n_threads) {                                                      \
+    plan_t p;                                                                                           \
+    if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
+    const size_t pixels = (size_t)B * H * W, n = pixels * C;                                            \
+    const T g = (T)gamma, lf = (T)lin_floor, rf = (T)root_floor;                                        \
+    /* d out / d num_c = y'(x_c) / den, d out / d den = -sum_c y'(x_c) x_c / den, x_c = num_c / den */  \
+    for (size_t i = 0; i < pixels; i++) {                                                               \
+        const T *a = acc + i * (size_t)(C + 1);                                                         \
+        T *ga = g_acc + i * (size_t)(C + 1);                                                            \
+        const T den = a[C];                                                                             \
+        T g_den = 0;                                                                                    \
+        for (int c = 0; c < C; c++) {                                                                   \
+            const T x = a[c] / den, go = grad_out[i * C + c];                                           \
+            /* y = x^(1/gamma): y' = y / (gamma x), x >= rf > 0 where the clamp passes a gradient */    \
+            const T gx = gamma == 1.0 ? go : (x >= rf ? go * out[i * C + c] / (g * x) : (T)0);          \
+            ga[c] = gx / den;                                                                           \
+            g_den -= gx * x;                                                                            \
+        }                                                                                               \
+        ga[C] = g_den / den;                                                                            \
+    }                                                                                                   \
+    if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
+                  radius_sq_offset)) return 1;                                                          \
+    int rc = backward_plan_##SUFFIX(&p, lin, r, g_acc, grad_radiance, grad_S, n_threads);               \
+    free(p.exp_8l);                                                                                     \
+    if (rc) return rc;                                                                                  \
+    if (grad_radiance) {                                                                                \
+        for (size_t i = 0; i < n; i++) {                                                                \
+            const T x = radiance[i];                                                                    \
+            /* d lin / d radiance: gamma x^(gamma - 1); 0 below the clamp of gamma < 1 */               \
+            const T d = gamma == 1.0 ? (T)1 : gamma == 2.0 ? (T)2 * x                                   \
+                      : gamma < 1.0 ? (x >= lf ? g * POW(x, g - (T)1) : (T)0) : g * POW(x, g - (T)1);   \
+            grad_radiance[i] *= d;                                                                      \
+        }                                                                                               \
+    }                                                                                                   \
+    if (grad_S) {                                                                                       \
+        for (size_t i = 0; i < pixels; i++) grad_S[i] *= S[i] > 0 ? (T)1 : S[i] < 0 ? (T)-1 : (T)0;     \
+    }                                                                                                   \
+    return 0;                                                                                           \
 }
 
-DEFINE_KERNELS(float, f32, expf)
-DEFINE_KERNELS(double, f64, exp)
+DEFINE_KERNELS(float, f32, expf, powf, sqrtf, fabsf)
+DEFINE_KERNELS(double, f64, exp, pow, sqrt, fabs)
 
 /* the largest channel count the backward's per-source accumulator holds */
 int dof_scatter_max_channels(void) { return MAX_CHANNELS; }

@@ -3,9 +3,12 @@
 :func:`dofnerf.ops.scatter.scatter_defocus` uses it for CPU tensors when it is available (backend
 ``auto``); the torch implementation in ``scatter.py`` stays the portable path (CUDA, no C compiler) and,
 with ``scatter_reference.py``, the reference the tests compare it against. Same sums, same guards (the
-argument checks, gamma handling and root floor stay in ``scatter.py``); the results agree with the
+argument checks stay in ``scatter.py``; the kernel's gamma power and root take the floors of
+``scatter.ROOT_MIN_RADIANCE`` and ``scatter._root_floor`` as arguments); the results agree with the
 torch path to float rounding (a different summation order), and are deterministic: the order depends
-on the shapes only, not on the thread count.
+on the shapes only, not on the thread count. :func:`native_scatter_defocus` is the whole op (power,
+sums, root) in one call each way, which ``scatter_defocus`` uses; :func:`native_accumulate` the sums
+alone.
 
 Why a kernel: the torch path visits every offset of the call's reach for every pixel as whole-tensor
 operations; the kernel visits only each source's own window (a pixel of radius 0.3 costs 3 x 3 however
@@ -39,7 +42,7 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-__all__ = ["native_available", "native_status", "native_accumulate", "NATIVE_MAX_CHANNELS",
+__all__ = ["native_available", "native_status", "native_accumulate", "native_scatter_defocus", "NATIVE_MAX_CHANNELS",
            "SINGLE_THREAD_WORK"]
 
 SOURCE = Path(__file__).with_name("scatter_native.c")
@@ -111,6 +114,12 @@ def _declare(lib: ctypes.CDLL) -> None:
         bwd = getattr(lib, f"dof_scatter_backward_{suffix}")
         bwd.argtypes = [p, p, p, p, p, *plan]
         bwd.restype = i
+        fused_fwd = getattr(lib, f"dof_defocus_forward_{suffix}")
+        fused_fwd.argtypes = [p, p, p, p, p, p, d, d, d, *plan]
+        fused_fwd.restype = i
+        fused_bwd = getattr(lib, f"dof_defocus_backward_{suffix}")
+        fused_bwd.argtypes = [p, p, p, p, p, p, p, p, p, p, d, d, d, *plan]
+        fused_bwd.restype = i
     lib.dof_scatter_max_channels.restype = i
 
 
@@ -250,6 +259,69 @@ class _NativeScatterAccumulate(torch.autograd.Function):
             grad_lin.data_ptr() if need_lin else None, grad_r.data_ptr() if need_r else None, *args)
         _check_rc(rc)
         return grad_lin, grad_r, None, None, None
+
+
+class _NativeScatterDefocus(torch.autograd.Function):
+    """(radiance (B,H,W,C), signed defocus S (B,H,W)) -> (B,H,W,C): the whole of ``scatter_defocus``
+    (power, sums, root) in one kernel call each way.
+
+    The same function as ``scatter._from_linear(acc(scatter._to_linear(radiance), |S|))``, with the same
+    guards (``ROOT_MIN_RADIANCE`` on the radiance before a power gamma < 1 and ``scatter._root_floor`` on
+    the normalised value before the root); on a training patch the dozen small tensor operations around
+    the sums (each with its autograd node) cost more than the sums themselves. Saves the inputs, the
+    powered radiance, |S|, the sums and the output.
+    """
+
+    @staticmethod
+    def forward(ctx, radiance: Tensor, defocus: Tensor, gamma: float, aperture: tuple, reach_y: int, reach_x: int):
+        from .scatter import ROOT_MIN_RADIANCE, _root_floor
+
+        lib = _load()[0]
+        radiance_c, defocus_c = radiance.contiguous(), defocus.contiguous()
+        B, H, W, C = radiance_c.shape
+        linear = torch.empty_like(radiance_c)
+        r = torch.empty_like(defocus_c)
+        acc = torch.empty((B, H, W, C + 1), dtype=radiance.dtype)
+        out = torch.empty_like(radiance_c)
+        floors = (float(gamma), ROOT_MIN_RADIANCE, _root_floor(float(gamma), radiance.dtype))
+        args = _plan_args(radiance_c.shape, reach_y, reach_x, aperture, _threads(radiance_c.shape, reach_y, reach_x))
+        rc = getattr(lib, f"dof_defocus_forward_{_suffix(radiance.dtype)}")(
+            radiance_c.data_ptr(), defocus_c.data_ptr(), linear.data_ptr(), r.data_ptr(), acc.data_ptr(),
+            out.data_ptr(), *floors, *args)
+        _check_rc(rc)
+        ctx.save_for_backward(radiance_c, defocus_c, linear, r, acc, out)
+        ctx.plan = (floors, aperture, reach_y, reach_x)
+        return out
+
+    @staticmethod
+    @torch.autograd.function.once_differentiable
+    def backward(ctx, grad_out: Tensor):
+        radiance, defocus, linear, r, acc, out = ctx.saved_tensors
+        floors, aperture, reach_y, reach_x = ctx.plan
+        need_radiance, need_defocus = ctx.needs_input_grad[0], ctx.needs_input_grad[1]
+        if not (need_radiance or need_defocus):
+            return None, None, None, None, None, None
+        lib = _load()[0]
+        g = grad_out.contiguous()
+        g_acc = torch.empty_like(acc)
+        grad_radiance = torch.empty_like(radiance) if need_radiance else None
+        grad_defocus = torch.empty_like(defocus) if need_defocus else None
+        args = _plan_args(radiance.shape, reach_y, reach_x, aperture, _threads(radiance.shape, reach_y, reach_x))
+        rc = getattr(lib, f"dof_defocus_backward_{_suffix(radiance.dtype)}")(
+            radiance.data_ptr(), defocus.data_ptr(), linear.data_ptr(), r.data_ptr(), acc.data_ptr(),
+            out.data_ptr(), g.data_ptr(), g_acc.data_ptr(),
+            grad_radiance.data_ptr() if need_radiance else None, grad_defocus.data_ptr() if need_defocus else None,
+            *floors, *args)
+        _check_rc(rc)
+        return grad_radiance, grad_defocus, None, None, None, None
+
+
+def native_scatter_defocus(radiance: Tensor, defocus: Tensor, gamma: float, aperture: tuple, reach_y: int,
+                           reach_x: int) -> Tensor:
+    """``scatter_defocus`` of checked CPU tensors by the kernel: power, sums and root in one call each way
+    (see :class:`_NativeScatterDefocus`); ``aperture``, ``reach_y``, ``reach_x`` as for
+    :func:`native_accumulate`. Needs :func:`native_available`."""
+    return _NativeScatterDefocus.apply(radiance, defocus, float(gamma), aperture, reach_y, reach_x)
 
 
 def native_accumulate(linear: Tensor, r: Tensor, aperture: tuple, reach_y: int, reach_x: int) -> Tensor:
