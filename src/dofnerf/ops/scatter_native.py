@@ -14,7 +14,7 @@ Why a kernel: the torch path visits every offset of the call's reach for every p
 operations; the kernel visits only each source's own window (a pixel of radius 0.3 costs 3 x 3 however
 large the reach), computes each source's weights once per offset class, and for the round aperture
 with one exponential per source. It is faster at every size and radius of the scatter benchmark (a 32
-px patch at max radius 5, forward + backward: about 2.5x; docs/benchmarks.md, "Scatter operator").
+px patch at max radius 5, forward + backward: about 4x; docs/benchmarks.md, "Scatter operator").
 
 Build: on first use the C file is compiled with the system C compiler (``$CC`` or ``cc``; ``-O3
 -shared -fPIC -pthread``) into ``$DOFNERF_NATIVE_CACHE`` or ``~/.cache/dofnerf/native`` (a file named by
