@@ -169,17 +169,23 @@ class Backbone(nn.Module):
         return RenderOutput.cat(parts)
 
     def render_rays_inference(self, rays: Rays, chunk: int = 4096) -> RenderOutput:
-        """:meth:`render_rays_chunked` under ``torch.inference_mode``: no autograd bookkeeping at all
-        (for the grid backbone on CPU about a fifth cheaper per ray than under ``no_grad``). The returned
-        tensors are copied out of inference mode, so callers may modify them or use them with autograd.
-        The framework uses it for renders nobody differentiates (test views, the lens search's
-        evidence) in the middle of training too, so a backbone must not keep a tensor it creates during
-        a forward pass for later training steps (an inference tensor cannot be saved for backward); the
-        contract's ``check_inference_render`` tests that a training step still works after one."""
+        """rgb, disparity, acc and stats of :meth:`render_rays_chunked`, rendered under
+        ``torch.inference_mode``: no autograd bookkeeping at all (for the grid backbone on CPU about a
+        fifth cheaper per ray than under ``no_grad``), and no per-sample extras kept (a full image's
+        sample weights are tens of MB). The returned tensors are copied out of inference mode, so callers
+        may modify them or use them with autograd. The framework uses it for renders nobody
+        differentiates (test views, the lens search's evidence) in the middle of training too, so a
+        backbone must not keep a tensor it creates during a forward pass for later training steps (an
+        inference tensor cannot be saved for backward); the contract's ``check_inference_render`` tests
+        that a training step still works after one."""
+        parts = []
         with torch.inference_mode():
-            out = self.render_rays_chunked(rays, chunk=chunk)
+            for i in range(0, len(rays), chunk):
+                out = self(rays[i : i + chunk], training=False)
+                parts.append(RenderOutput(rgb=out.rgb, disparity=out.disparity, acc=out.acc, stats=out.stats))
+            out = RenderOutput.cat(parts)
         return RenderOutput(rgb=out.rgb.clone(), disparity=out.disparity.clone(), acc=out.acc.clone(),
-                            extras={k: v.clone() for k, v in out.extras.items()}, stats=dict(out.stats))
+                            stats=dict(out.stats))
 
 
 @dataclass(frozen=True)
