@@ -174,7 +174,7 @@ def test_log_parametrisation_steps_are_relative_to_K(start):
         optimiser = torch.optim.Adam(lens.param_groups()["lens"], lr=0.05)
         (-lens.K().sum()).backward()  # a loss that wants K larger
         optimiser.step()
-        moves[param] = float(lens.K()[0]) - start
+        moves[param] = float(lens.K()[0].detach()) - start
     assert moves["log"] == pytest.approx(start * (torch.e**0.05 - 1), rel=1e-3)
     slope = float(torch.sigmoid(inverse_softplus(torch.tensor(start))))  # dK/draw of softplus
     assert moves["softplus"] == pytest.approx(0.05 * slope, rel=0.02)  # absolute: <= 0.05 at any K
