@@ -20,8 +20,10 @@ identical bits (CPU and CUDA).
 
 Backends (:data:`SCATTER_BACKENDS`): for CPU tensors :func:`scatter_defocus` runs the compiled kernel of
 :mod:`dofnerf.ops.scatter_native` when it is built (the same sums, source by source over each source's
-own window); otherwise, and on CUDA, the torch implementation below. Both keep the guards listed under
-Numerics (the argument checks and the gamma handling are this module's, shared).
+own window, with the gamma power and root in the same call); otherwise, and on CUDA, the torch
+implementation below. Both keep the guards listed under Numerics: the argument checks are this module's,
+shared, and the kernel's power and root take this module's floors (``ROOT_MIN_RADIANCE``,
+``_root_floor``) as arguments.
 
 Torch implementation (:func:`scatter_defocus`): offsets that share the same weight function of r (the 8
 symmetric copies of (|dx|, |dy|) for the round kernel; offsets with equal l and k for the polygon) form
