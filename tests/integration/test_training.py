@@ -50,6 +50,10 @@ def test_smoke_run_through_both_phases_writes_metrics(tmp_path):
     timing = metrics["timing_ms"]
     assert timing["pretrain_step_ms"] > 0 and timing["joint_step_ms"] > 0
     assert metrics["lens_search_seconds"] > 0  # the lens search at the phase switch is timed once
+    from dofnerf.ops.scatter_native import native_available
+
+    # which scatter ran, for the step times: the kernel where it is built (the default on CPU)
+    assert metrics["scatter_backend"] == ("native" if native_available() else "torch")
     assert "lens_search_ms" not in timing  # ... and recorded in one place
     assert metrics["lens"]["summary"]["scatter_steps"] + metrics["lens"]["summary"]["scatter_skipped_in_focus"] == 6
     # all-in-focus scores of every test view
@@ -134,6 +138,7 @@ def test_released_constant_fixes_a_frozen_parameter_in_physical_units(tmp_path):
 def test_baseline_method_has_no_lens(tmp_path):
     metrics, _ = _train(tmp_path, "method=nerf")
     assert metrics["lens"] is None and metrics["identity"]["method"] == "nerf"
+    assert metrics["scatter_backend"] is None  # no scatter without the DoF plug-in
     assert "joint_step_ms" not in metrics["timing_ms"]
 
 

@@ -7,7 +7,10 @@ The file's keys, in this order (existing runs and reports read them)::
     learn_aperture, learn_focus, profile, experiment, seed, git_commit, config_hash, run_dir}, config,
     metrics{psnr, ssim, lpips, lpips_net, lpips_note}, views, steps, wall_seconds, train_seconds,
     lens_search_seconds, probe_seconds, timing_ms, render_seconds_per_image, field_evals_per_ray,
-    peak_memory_mb, device, threads, curve, lens, reference [, reused_from]
+    peak_memory_mb, device, threads, scatter_backend, curve, lens, reference [, reused_from]
+
+``scatter_backend``: which implementation ran the DoF-NeRF scatter (``native``, the compiled kernel, or
+``torch``; None for a run without the DoF plug-in), since it sets the joint step's cost.
 
 ``reference``: what the held-out views were scored against: ``{sharp, source}``, and when they have
 no sharp reference (``sharp: false``, shallow-DoF photos) a ``note`` and ``refocused`` scores (see
@@ -89,6 +92,8 @@ class MetricsRecord:
     peak_memory_mb: Optional[float] = None
     device: Optional[str] = None
     threads: Optional[int] = None
+    scatter_backend: Optional[str] = None
+    """``native`` or ``torch``: the scatter implementation of a DoF-NeRF run (None without the plug-in)"""
     curve: list = field(default_factory=list)
     lens: Optional[dict] = None
     reference: Optional[dict] = None

@@ -21,6 +21,7 @@ from dofnerf.data.from_config import load_scene_from_config
 from dofnerf.data.scene import scene_info_for
 from dofnerf.errors import ConfigError, DofnerfError
 from dofnerf.io import write_png
+from dofnerf.ops.scatter import resolve_backend
 from dofnerf.runs.evaluate import evaluate_stats, evaluate_views, lens_report, score_summary
 from dofnerf.runs.folder import (
     FAILED_FILE,
@@ -158,6 +159,7 @@ def finish_run(cfg: DictConfig, module: DofNerfModule, scene, run_dir: Path, *, 
         peak_memory_mb=peak_memory_mb(device),
         device=device_name(device),
         threads=torch.get_num_threads(),
+        scatter_backend=resolve_backend(None, torch.device(device), 3) if module.use_dof else None,
         curve=curve,
         lens=lens_report(module, scene),
         reference=reference,
