@@ -56,10 +56,12 @@ typedef struct {
     double *exp_8l;
 } plan_t;
 
-/* fills p; 0 on success (1: out of memory) */
+/* fills p; 0 on success, 1 out of memory, 2 a channel count outside 1..MAX_CHANNELS (every entry point
+ * starts here, so the bound is checked once for all of them) */
 static int plan_init(plan_t *p, int B, int H, int W, int C, int ry, int rx, const double *class_k,
                      const double *class_l, const int *class_ring, int n_classes, const int *offset_class,
                      double radius_sq_offset) {
+    if (C < 1 || C > MAX_CHANNELS) return 2;
     plan_t q = {B, H, W, C, ry, rx, n_classes, class_k, class_l, class_ring, offset_class, radius_sq_offset,
                 NULL};
     int split = 1;
@@ -352,9 +354,9 @@ int dof_scatter_forward_##SUFFIX(const T *lin, const T *r, T *out, int B, int H,
                                  const int *class_ring, int n_classes, const int *offset_class,         \
                                  double radius_sq_offset, int n_threads) {                              \
     plan_t p;                                                                                           \
-    if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
-    if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
-                  radius_sq_offset)) return 1;                                                          \
+    const int rc_plan = plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes,      \
+                                  offset_class, radius_sq_offset);                                      \
+    if (rc_plan) return rc_plan;                                                                        \
     int rc = forward_plan_##SUFFIX(&p, lin, r, out, n_threads);                                         \
     free(p.exp_8l);                                                                                     \
     return rc;                                                                                          \
@@ -381,9 +383,9 @@ int dof_scatter_backward_##SUFFIX(const T *lin, const T *r, const T *g, T *grad_
                                   const double *class_l, const int *class_ring, int n_classes,          \
                                   const int *offset_class, double radius_sq_offset, int n_threads) {    \
     plan_t p;                                                                                           \
-    if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
-    if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
-                  radius_sq_offset)) return 1;                                                          \
+    const int rc_plan = plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes,      \
+                                  offset_class, radius_sq_offset);                                      \
+    if (rc_plan) return rc_plan;                                                                        \
     int rc = backward_plan_##SUFFIX(&p, lin, r, g, grad_lin, grad_r, n_threads);                        \
     free(p.exp_8l);                                                                                     \
     return rc;                                                                                          \
@@ -399,9 +401,9 @@ int dof_defocus_forward_##SUFFIX(const T *radiance, const T *S, T *lin, T *r, T 
                                  const double *class_l, const int *class_ring, int n_classes,           \
                                  const int *offset_class, double radius_sq_offset, int n_threads) {     \
     plan_t p;                                                                                           \
-    if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
-    if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
-                  radius_sq_offset)) return 1;                                                          \
+    const int rc_plan = plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes,      \
+                                  offset_class, radius_sq_offset);                                      \
+    if (rc_plan) return rc_plan;                                                                        \
     const size_t pixels = (size_t)B * H * W, n = pixels * C;                                            \
     const T g = (T)gamma, lf = (T)lin_floor, rf = (T)root_floor, inv_g = (T)(1.0 / gamma);              \
     for (size_t i = 0; i < n; i++) {                                                                    \
@@ -436,7 +438,9 @@ int dof_defocus_backward_##SUFFIX(const T *radiance, const T *S, const T *lin, c
                                   int n_classes, const int *offset_class, double radius_sq_offset,      \
                                   int n_threads) {                                                      \
     plan_t p;                                                                                           \
-    if (C < 1 || C > MAX_CHANNELS) return 2;                                                            \
+    const int rc_plan = plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes,      \
+                                  offset_class, radius_sq_offset);                                      \
+    if (rc_plan) return rc_plan;                                                                        \
     const size_t pixels = (size_t)B * H * W, n = pixels * C;                                            \
     const T g = (T)gamma, lf = (T)lin_floor, rf = (T)root_floor;                                        \
     /* d out / d num_c = y'(x_c) / den, d out / d den = -sum_c y'(x_c) x_c / den, x_c = num_c / den */  \
@@ -454,8 +458,6 @@ int dof_defocus_backward_##SUFFIX(const T *radiance, const T *S, const T *lin, c
         }                                                                                               \
         ga[C] = g_den / den;                                                                            \
     }                                                                                                   \
-    if (plan_init(&p, B, H, W, C, ry, rx, class_k, class_l, class_ring, n_classes, offset_class,        \
-                  radius_sq_offset)) return 1;                                                          \
     int rc = backward_plan_##SUFFIX(&p, lin, r, g_acc, grad_radiance, grad_S, n_threads);               \
     free(p.exp_8l);                                                                                     \
     if (rc) return rc;                                                                                  \
