@@ -29,7 +29,8 @@ from typing import Any, Optional
 import torch
 
 #: Estimator variants: name -> estimate_lenses keyword overrides (plus ``groups``, the lens-groups mode,
-#: and ``patches``, the evidence's patch count per image in place of ``lens.init_patches``).
+#: ``focus_groups``, the focus-sets mode, and ``patches``, the evidence's patch count per image in place of
+#: ``lens.init_patches``).
 VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     "full": {"search": "full"},
@@ -55,6 +56,8 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "field_blur3": {"field_blur": "mean", "field_blur_passes": 3},
     "no_rule": {"in_focus_max_radius_px": 0.0},
     "field_blur_no_rule": {"field_blur": "mean", "in_focus_max_radius_px": 0.0},
+    "focus_per_image": {"focus_groups": "image"},
+    "focus_setting": {"focus_groups": "setting"},
 }
 
 
@@ -122,7 +125,7 @@ def run_variant(cfg, module, scene_data, evidence: dict, variant: dict[str, Any]
 
     ``cfg``: the composed config (its ``lens`` section gives the estimator's defaults); ``evidence``: the
     variant's own (rendered with its ``patches``, see :func:`main`)."""
-    from dofnerf.dof.estimate import estimate_lenses, lens_groups
+    from dofnerf.dof.estimate import estimate_lenses, focus_sets_of, lens_groups
     from dofnerf.dof.recovery import recovery_summary
 
     lens_cfg = cfg["lens"]
@@ -130,6 +133,7 @@ def run_variant(cfg, module, scene_data, evidence: dict, variant: dict[str, Any]
     options.pop("patches", None)
     mode = options.pop("groups", str(lens_cfg["groups"]))
     group_of_image = lens_groups(scene_data.kinds, mode)[0]
+    focus_set = focus_sets_of(scene_data.kinds, options.pop("focus_groups", str(lens_cfg["focus_groups"])))
     kwargs = dict(gamma=float(module.cfg.method.gamma),
                   patch_size=int(next(iter(evidence.values())).sharp.shape[1]),
                   in_focus_max_radius_px=float(lens_cfg["init_in_focus_max_radius_px"]),
@@ -138,7 +142,8 @@ def run_variant(cfg, module, scene_data, evidence: dict, variant: dict[str, Any]
                   field_blur=str(lens_cfg["init_field_blur"]))
     kwargs.update(options)
     started = time.perf_counter()
-    estimates = estimate_lenses(evidence, {i: group_of_image[i] for i in evidence}, **kwargs)
+    estimates = estimate_lenses(evidence, {i: group_of_image[i] for i in evidence},
+                                focus_sets={i: focus_set[i] for i in evidence}, **kwargs)
     seconds = time.perf_counter() - started
     rows = truth_rows(scene_data, estimates, str(module.cfg.method.units))
     summary = recovery_summary([{**r, "learned_max_radius_px": r.get("learned_max_radius_px", 0.0)} for r in rows])

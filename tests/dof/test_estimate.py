@@ -1,5 +1,6 @@
 """Lens estimation with lens groups on patches of known truth: shared K, per-image focus, in-focus groups,
-and the case the per-image search gets wrong (an image whose blurred region is small)."""
+the case the per-image search gets wrong (an image whose blurred region is small), and focus sets (images
+of one focus setting share a focus)."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ from dofnerf.dof.estimate import (
     ImageEvidence,
     K_ladder,
     estimate_lenses,
+    focus_sets_of,
     image_scores,
     lens_groups,
     max_radius,
@@ -264,3 +266,79 @@ def test_field_blur_mean_corrects_the_low_aperture_of_an_averaged_field():
     with pytest.raises(ValueError, match="field_blur"):
         estimate_lenses(evidence, groups, gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0, field_blur="max")
 
+
+
+def test_focus_sets_by_setting_image_and_auto():
+    kinds = ["f4_obj", "f4_bak", "f11", "f4_obj", "f4_bak"]
+    assert focus_sets_of(kinds, "setting") == [0, 1, 2, 0, 1]
+    assert focus_sets_of(kinds, "auto") == [0, 1, 2, 0, 1]
+    assert focus_sets_of(kinds, "image") == [0, 1, 2, 3, 4]
+    assert focus_sets_of(["photo", "photo"], "auto") == [0, 1]  # nothing says the focus setting
+    assert focus_sets_of(["photo", "photo"], "setting") == [0, 0]
+    with pytest.raises(ValueError, match="focus groups"):
+        focus_sets_of(kinds, "exif")
+
+
+def test_a_bad_focus_groups_value_is_a_config_error_naming_the_key():
+    from dofnerf.config import compose, validate_train_config
+    from dofnerf.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="lens.focus_groups"):
+        validate_train_config(compose(["lens.focus_groups=exif"]))
+
+
+def test_lens_params_share_focus_within_a_focus_set():
+    lens = LensParams(4, init_K=2.0, init_focus_disparity=torch.tensor([0.1, 0.3, 0.2, 0.4]),
+                      focus_set_of_image=[0, 1, 0, 1])
+    assert lens.raw_focus.shape == (2,)
+    # each set starts at the mean of its images' initial values
+    torch.testing.assert_close(lens.focus_disparity(), torch.tensor([0.15, 0.35, 0.15, 0.35]), rtol=1e-5, atol=1e-6)
+    lens.set_values(torch.tensor([2]), focus_disparity=torch.tensor([0.25]))
+    torch.testing.assert_close(lens.focus_disparity(), torch.tensor([0.25, 0.35, 0.25, 0.35]), rtol=1e-5, atol=1e-6)
+    torch.testing.assert_close(lens.K(), torch.full((4,), 2.0), rtol=1e-5, atol=0.0)  # one K per image still
+    lens.focus_disparity(torch.tensor([0])).sum().backward()
+    assert lens.raw_focus.grad[0] > 0 and lens.raw_focus.grad[1] == 0  # one image's loss moves its set's focus
+    with pytest.raises(ValueError, match="focus_set_of_image"):
+        LensParams(3, focus_set_of_image=[0, -1, 0])
+
+
+def _flat_image(generator, *, K: float, focus: float, disparity_value: float, count: int = 4) -> ImageEvidence:
+    """An image whose patches all lie at one depth, blurred by K |d - focus|: its own disparities say
+    nothing of where the focus is."""
+    sharp = _texture(generator, count)
+    disparity = torch.full((count, PATCH, PATCH), disparity_value)
+    observed = scatter_defocus(sharp, K * (disparity - focus), gamma=2.0)
+    return ImageEvidence(sharp=sharp.clone(), disparity=disparity, observed=observed)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("search, refine", [("climb", True), ("climb", False), ("fast", True)])
+def test_a_focus_set_places_the_focus_of_an_image_that_cannot_tell_it(search, refine):
+    """Six foreground-focused images that show both layers and a seventh, taken with the same focus
+    setting, whose patches all lie on the far layer: its own focus candidates (quantiles of its
+    disparity) are all at the far layer, so the per-image search leaves it unblurred; in a focus set it
+    gets the set's focus (with ``fast`` it is the image outside the K search and takes the set's focus
+    found by the others; without the refinement the coarse candidates must be the set's)."""
+    g = torch.Generator().manual_seed(5)
+    K_true, near, far = 20.0, 0.5, 0.1
+    evidence = {i: _image(g, K=K_true, focus=near, near_fraction=0.6, noise=0.01) for i in range(6)}
+    evidence[6] = _flat_image(g, K=K_true, focus=near, disparity_value=far)
+    groups = {i: 0 for i in evidence}
+    options = dict(gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0, search=search, refine=refine)
+    alone = estimate_lenses(evidence, groups, **options)
+    shared = estimate_lenses(evidence, groups, focus_sets={i: 0 for i in evidence}, **options)
+    assert abs(alone[6].focus_disparity - far) < 0.02  # unblurred: the wrong lens for it
+    assert len({e.focus_disparity for e in shared.values()}) == 1  # one focus for the set
+    assert abs(shared[6].focus_disparity - near) < 0.1 * (near - far)
+    assert shared[6].K == pytest.approx(K_true, rel=0.15 if refine else 0.5)  # unrefined: the ladder doubles
+    assert shared[6].mse < 0.25 * alone[6].mse
+
+
+def test_one_focus_set_per_image_is_the_per_image_search():
+    g = torch.Generator().manual_seed(2)
+    evidence = {i: _image(g, K=12.0, focus=0.5 if i % 2 else 0.1, near_fraction=0.5, noise=0.02, count=2)
+                for i in range(3)}
+    options = dict(gamma=2.0, patch_size=PATCH, in_focus_max_radius_px=1.0)
+    plain = estimate_lenses(evidence, {i: 0 for i in evidence}, **options)
+    singletons = estimate_lenses(evidence, {i: 0 for i in evidence}, focus_sets={i: 10 + i for i in evidence}, **options)
+    assert plain == singletons

@@ -145,6 +145,9 @@ class LensConfig:
     groups: str = "auto"
     """images that share one K: aperture (f4_obj + f4_bak, f11 apart) | image (one K per image, the paper)
     | all | auto (aperture when the layout says it, else image)"""
+    focus_groups: str = "image"
+    """images that share one focus disparity: setting (the images of one focus setting: all f4_obj, all
+    f4_bak) | image (one focus per image, the paper) | auto (setting when the layout says it, else image)"""
     init_in_focus_tolerance: float = 0.0
     """data init: K = 0 when the group's best blur improves its relative MSE by less than this; 0 = off
     (the defaults were chosen on the tuning seeds: docs/method.md)"""

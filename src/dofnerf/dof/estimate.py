@@ -95,6 +95,40 @@ def lens_groups(kinds: Sequence[str], mode: str) -> tuple[list[int], list[str]]:
     return index, names
 
 
+#: How images are put into focus sets (``lens.focus_groups``): images of a set share one focus.
+FOCUS_GROUP_MODES = ("auto", "setting", "image")
+#: Capture kinds that name a focus setting (the triplet layout's shallow-DoF captures).
+FOCUS_SETTING_KINDS = ("f4_obj", "f4_bak")
+
+
+def focus_sets_of(kinds: Sequence[str], mode: str) -> list[int]:
+    """Focus set index of every image.
+
+    A lens keeps its focus distance until it is refocused, and the focus disparity is an inverse depth
+    in the camera's frame, so the images taken with one focus setting share it. The triplet layout says
+    which setting each capture is (``f4_obj`` focused on the object, ``f4_bak`` on the background).
+
+    Args:
+        kinds: per image, its capture kind.
+        mode: ``setting`` (one set per capture kind), ``image`` (one per image: the paper), ``auto``
+            (``setting`` when the kinds name the focus setting, as the triplet layout does, else
+            ``image``).
+    Returns:
+        (len(kinds),) focus set index per image, numbered from 0 in order of first appearance.
+    """
+    if mode not in FOCUS_GROUP_MODES:
+        raise ValueError(f"focus groups mode must be one of {', '.join(FOCUS_GROUP_MODES)}, got {mode!r}")
+    if mode == "auto":
+        mode = "setting" if any(k in FOCUS_SETTING_KINDS for k in kinds) else "image"
+    if mode == "image":
+        return list(range(len(kinds)))
+    names: list[str] = []
+    for kind in kinds:
+        if kind not in names:
+            names.append(kind)
+    return [names.index(kind) for kind in kinds]
+
+
 @dataclass
 class ImageEvidence:
     """What the search sees of one image: rendered patches, their disparity and the observed patches.
@@ -224,39 +258,63 @@ def _rung_scores(evidence, images, K_rung: Tensor, F_c, reference, gamma: float,
     return tables, scores
 
 
+def _focus_sets(images: Sequence[int], focus_set_of: Mapping[int, int]) -> dict[int, list[int]]:
+    """Focus set -> its images among ``images`` (in their order)."""
+    sets: dict[int, list[int]] = {}
+    for i in images:
+        sets.setdefault(focus_set_of[i], []).append(i)
+    return sets
+
+
+def _pooled(scores: Mapping[int, Tensor], focus_set_of: Mapping[int, int]) -> dict[int, Tensor]:
+    """Per focus set, the sum of its images' scores (each (..., B) over the set's focus candidates)."""
+    pooled: dict[int, Tensor] = {}
+    for i, value in scores.items():
+        key = focus_set_of[i]
+        pooled[key] = value if key not in pooled else pooled[key] + value
+    return pooled
+
+
 def _refine(evidence, images, K: float, focus: dict, F_c: dict, reference: dict, gamma: float, score: str,
-            grid: bool, count: int) -> tuple[float, dict, dict]:
-    """The second pass: the group's K on a finer ladder around ``K`` and each image's focus on a finer
-    ladder around its coarse best. Returns (K, focus per image, MSE per image).
+            grid: bool, count: int, focus_set_of: Mapping[int, int]) -> tuple[float, dict, dict]:
+    """The second pass: the group's K on a finer ladder around ``K`` and each focus set's focus on a
+    finer ladder around its coarse best. Returns (K, focus per image, MSE per image).
 
     ``grid=False`` (the default): one axis at a time, K first (every image at its coarse focus), then
-    each image's focus at the refined K: 9 + 9 scatters of the evidence per image. ``grid=True``: every
-    (K, focus) pair of the two finer ladders, 9 x 9 per image (4.5 times the scatters; on the tuning
-    seeds no better, docs/benchmarks.md "Lens estimation"). ``count``: the length of each finer ladder."""
+    each focus set's focus at the refined K: 9 + 9 scatters of the evidence per image. ``grid=True``:
+    every (K, focus) pair of the two finer ladders, 9 x 9 per image (4.5 times the scatters; on the
+    tuning seeds no better, docs/benchmarks.md "Lens estimation"). ``count``: the length of each finer
+    ladder. ``F_c``: every image's coarse focus candidates (its focus set's); ``focus_set_of``: image ->
+    focus set (images of a set share one focus)."""
     K_fine = refined_K_candidates(K, count=count)
-    F_fine = {i: refined_focus_candidates(focus[i], F_c[i], count=count) for i in images}
+    sets = _focus_sets(images, focus_set_of)
+    F_fine = {key: refined_focus_candidates(focus[members[0]], F_c[members[0]], count=count)
+              for key, members in sets.items()}
     if grid:
         fine = {}
         for i in images:
             e = evidence[i]
-            _, _, table = _table(e, K_fine, F_fine[i], gamma=gamma, per_patch=True)
+            _, _, table = _table(e, K_fine, F_fine[focus_set_of[i]], gamma=gamma, per_patch=True)
             fine[i] = (table, image_scores(table, reference[i], score))
-        row = int(torch.argmin(torch.stack([fine[i][1].min(dim=1).values for i in images]).sum(dim=0)))
-        columns = {i: int(torch.argmin(fine[i][1][row])) for i in images}
-        return (float(K_fine[row]), {i: float(F_fine[i][columns[i]]) for i in images},
-                {i: float(fine[i][0][row, columns[i]].mean()) for i in images})
+        pooled = _pooled({i: fine[i][1] for i in images}, focus_set_of)
+        row = int(torch.argmin(torch.stack([p.min(dim=1).values for p in pooled.values()]).sum(dim=0)))
+        columns = {key: int(torch.argmin(p[row])) for key, p in pooled.items()}
+        return (float(K_fine[row]), {i: float(F_fine[focus_set_of[i]][columns[focus_set_of[i]]]) for i in images},
+                {i: float(fine[i][0][row, columns[focus_set_of[i]]].mean()) for i in images})
     by_K = []
     for i in images:
         e = evidence[i]
         _, _, table = _table(e, K_fine, torch.tensor([focus[i]]), gamma=gamma, per_patch=True)
         by_K.append(image_scores(table, reference[i], score)[:, 0])
     K = float(K_fine[int(torch.argmin(torch.stack(by_K).sum(dim=0)))])
-    new_focus, new_mse = {}, {}
+    tables, scores = {}, {}
     for i in images:
         e = evidence[i]
-        _, _, table = _table(e, torch.tensor([K]), F_fine[i], gamma=gamma, per_patch=True)
-        column = int(torch.argmin(image_scores(table, reference[i], score)[0]))
-        new_focus[i], new_mse[i] = float(F_fine[i][column]), float(table[0, column].mean())
+        _, _, tables[i] = _table(e, torch.tensor([K]), F_fine[focus_set_of[i]], gamma=gamma, per_patch=True)
+        scores[i] = image_scores(tables[i], reference[i], score)[0]
+    columns = {key: int(torch.argmin(p)) for key, p in _pooled(scores, focus_set_of).items()}
+    new_focus = {i: float(F_fine[focus_set_of[i]][columns[focus_set_of[i]]]) for i in images}
+    new_mse = {i: float(tables[i][0, columns[focus_set_of[i]]].mean()) for i in images}
     return K, new_focus, new_mse
 
 
@@ -275,6 +333,7 @@ def estimate_lenses(
     refine_count: int = 9,
     field_blur: str = "none",
     field_blur_passes: int = FIELD_BLUR_PASSES,
+    focus_sets: Optional[Mapping[int, int]] = None,
 ) -> dict[int, LensEstimate]:
     """K per lens group and focus per image (see the module docstring).
 
@@ -305,13 +364,15 @@ def estimate_lenses(
             a first, uncorrected pass, and ``field_blur_passes`` corrected passes follow, each with the
             field blur of the previous pass's lenses.
         field_blur_passes: corrected passes with ``field_blur=mean``.
+        focus_sets: image index -> focus set: images of a set (within a lens group) share one focus,
+            the one that explains them together best (:func:`focus_sets_of`); None: one focus per image.
     Returns:
         image index -> :class:`LensEstimate`.
     """
     if field_blur not in FIELD_BLUR_MODES:
         raise ValueError(f"field_blur must be one of {', '.join(FIELD_BLUR_MODES)}, got {field_blur!r}")
     options = dict(gamma=gamma, patch_size=patch_size, refine=refine, score=score, search=search,
-                   refine_grid=refine_grid, refine_count=refine_count)
+                   refine_grid=refine_grid, refine_count=refine_count, focus_sets=focus_sets)
     out = _estimate_pass(evidence, groups, in_focus_max_radius_px=in_focus_max_radius_px,
                          in_focus_tolerance=in_focus_tolerance, **options)
     if field_blur == "none":
@@ -345,7 +406,8 @@ def _group_lenses(groups: Mapping[int, int], lenses: Mapping[int, LensEstimate])
 
 def _estimate_pass(evidence: Mapping[int, ImageEvidence], groups: Mapping[int, int], *, gamma: float,
                    patch_size: int, in_focus_max_radius_px: float, in_focus_tolerance: float, refine: bool,
-                   score: str, search: str, refine_grid: bool, refine_count: int) -> dict[int, LensEstimate]:
+                   score: str, search: str, refine_grid: bool, refine_count: int,
+                   focus_sets: Optional[Mapping[int, int]] = None) -> dict[int, LensEstimate]:
     """One search over every group of ``evidence`` (the arguments and defaults of :func:`estimate_lenses`)."""
     if search not in SEARCHES:
         raise ValueError(f"search must be one of {', '.join(SEARCHES)}, got {search!r}")
@@ -358,7 +420,13 @@ def _estimate_pass(evidence: Mapping[int, ImageEvidence], groups: Mapping[int, i
     for group, images in sorted(members.items()):
         span = disparity_span([evidence[i].disparity for i in images])
         K_c = K_ladder(span, patch_size)
-        F_c = {i: focus_candidates(evidence[i].disparity) for i in images}
+        # a focus set lies within the lens group: images that share a focus share an aperture too
+        set_of = {i: (int(focus_sets[i]) if focus_sets is not None else i) for i in images}
+        sets = _focus_sets(images, set_of)
+        # the focus candidates of a set: quantiles of all its images' disparities
+        F_set = {key: focus_candidates(torch.cat([evidence[i].disparity.flatten() for i in ims]))
+                 for key, ims in sets.items()}
+        F_c = {i: F_set[set_of[i]] for i in images}
         searched = spread_subset(images, FAST_SEARCH_IMAGES if fast else None)
         reference = {}
         for i in searched:  # K = 0 (rung 0): the unblurred field, the same for every focus
@@ -368,13 +436,19 @@ def _estimate_pass(evidence: Mapping[int, ImageEvidence], groups: Mapping[int, i
         # rung 0's table is the reference for every focus candidate: not scored a second time
         per_patch = {i: [reference[i].expand(F_c[i].numel(), -1)] for i in searched}
         scores = {i: [image_scores(per_patch[i][0][None], reference[i], score)[0]] for i in searched}
-        totals, best_rung, worse = [float(sum(scores[i][0].min() for i in searched))], 0, 0
+
+        def rung_total(rung: int) -> float:
+            """The group's score at a K rung: each focus set at its best focus for the rung."""
+            pooled = _pooled({i: scores[i][rung] for i in searched}, set_of)
+            return float(sum(p.min() for p in pooled.values()))
+
+        totals, best_rung, worse = [rung_total(0)], 0, 0
         for rung in range(1, K_c.numel()):
             tables, rung_scores = _rung_scores(evidence, searched, K_c[rung : rung + 1], F_c, reference, gamma, score)
             for i in searched:
                 per_patch[i].append(tables[i][0])
                 scores[i].append(rung_scores[i][0])
-            totals.append(float(sum(rung_scores[i][0].min() for i in searched)))
+            totals.append(rung_total(rung))
             if totals[-1] < totals[best_rung]:
                 best_rung, worse = rung, 0
             elif rung > best_rung:
@@ -383,28 +457,39 @@ def _estimate_pass(evidence: Mapping[int, ImageEvidence], groups: Mapping[int, i
                     break
         relative_gain = relative_gain_of(totals[best_rung], len(searched), score)
         K = float(K_c[best_rung])
-        focus = {i: float(F_c[i][int(torch.argmin(scores[i][best_rung]))]) for i in searched}
-        mse = {i: float(per_patch[i][best_rung][int(torch.argmin(scores[i][best_rung]))].mean()) for i in searched}
+        columns = {key: int(torch.argmin(p)) for key, p in
+                   _pooled({i: scores[i][best_rung] for i in searched}, set_of).items()}
+        focus = {i: float(F_c[i][columns[set_of[i]]]) for i in searched}
+        mse = {i: float(per_patch[i][best_rung][columns[set_of[i]]].mean()) for i in searched}
         if refine and K > 0:
             K, focus, mse = _refine(evidence, searched, K, focus, F_c, reference, gamma, score, refine_grid,
-                                    refine_count)
+                                    refine_count, set_of)
         mse_sharp = {i: float(reference[i].mean()) for i in searched}
-        for i in images:
-            if i in focus:
-                continue
-            # not in the K search: the focus at the group's K (coarse candidates, then a finer ladder)
+        rest = [i for i in images if i not in focus]
+        for i in rest:
             e = evidence[i]
             _, _, sharp_table = _table(e, K_c[:1], F_c[i][:1], gamma=gamma, per_patch=True)
             mse_sharp[i] = float(sharp_table[0, 0].mean())
+        for key, ims in _focus_sets(rest, set_of).items():
+            # not in the K search: the focus at the group's K: a searched image's of the same focus set,
+            # else the set's best over its coarse candidates, then a finer ladder
+            known = [focus[j] for j in searched if set_of[j] == key]
             if K == 0.0:
-                focus[i], mse[i] = float(F_c[i][0]), mse_sharp[i]
+                for i in ims:
+                    focus[i], mse[i] = (known[0] if known else float(F_c[i][0])), mse_sharp[i]
                 continue
-            ladder = F_c[i]
+            if known:
+                for i in ims:
+                    focus[i] = known[0]
+                    mse[i] = float(_table(evidence[i], torch.tensor([K]), torch.tensor([known[0]]), gamma=gamma)[2][0, 0])
+                continue
+            ladder = F_set[key]
             for _ in range(2 if refine else 1):
-                _, _, table = _table(e, torch.tensor([K]), ladder, gamma=gamma)
-                column = int(torch.argmin(table[0]))
-                focus[i], mse[i] = float(ladder[column]), float(table[0, column])
-                ladder = refined_focus_candidates(focus[i], F_c[i])
+                tables = {i: _table(evidence[i], torch.tensor([K]), ladder, gamma=gamma)[2][0] for i in ims}
+                column = int(torch.argmin(sum(tables.values())))
+                for i in ims:
+                    focus[i], mse[i] = float(ladder[column]), float(tables[i][column])
+                ladder = refined_focus_candidates(focus[ims[0]], F_set[key])
         radii = {i: max_radius(evidence[i].disparity, K, focus[i]) for i in images}
         median_radius = float(torch.tensor(sorted(radii.values())).median())
         in_focus = (K == 0.0 or (in_focus_max_radius_px > 0 and median_radius < in_focus_max_radius_px)

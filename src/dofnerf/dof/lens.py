@@ -28,8 +28,9 @@ start of the joint phase (``lens.fixed_at=estimate``, the default) or at the rel
 :func:`legacy_lens_to_physical`; Table 6's rows ``cell/aperture_only`` / ``cell/focus_only`` set it, the
 paper's initial value).
 
-Lens groups: images taken with the same aperture share one K (``group_of_image``); each image keeps its
-own focus (see :mod:`dofnerf.dof.estimate`).
+Lens groups: images taken with the same aperture share one K (``group_of_image``). Focus sets: images
+taken with the same focus setting share one focus disparity (``focus_set_of_image``; by default each
+image has its own, as in the paper). See :mod:`dofnerf.dof.estimate`.
 """
 
 from __future__ import annotations
@@ -91,7 +92,9 @@ class LensParams(nn.Module):
             (K = k_factor (relu(raw) + RELU_FLOOR), the released code's).
         focus_param: "softplus" (default) or "relu" (the released code's).
         group_of_image: optional (num_images,) lens group of every image: images of a group share one
-            K (taken with the same aperture), each keeps its own focus. None: one K per image (the paper).
+            K (taken with the same aperture). None: one K per image (the paper).
+        focus_set_of_image: optional (num_images,) focus set of every image: images of a set share one
+            focus disparity (taken with the same focus setting). None: one focus per image (the paper).
     """
 
     def __init__(
@@ -106,6 +109,7 @@ class LensParams(nn.Module):
         aperture_param: str = "log",
         group_of_image: Optional[Sequence[int]] = None,
         focus_param: str = "softplus",
+        focus_set_of_image: Optional[Sequence[int]] = None,
     ) -> None:
         super().__init__()
         if num_images <= 0:
@@ -120,18 +124,32 @@ class LensParams(nn.Module):
         self.learn_aperture = bool(learn_aperture)
         self.learn_focus = bool(learn_focus)
         self.k_factor = float(k_factor)
-        groups = torch.arange(self.num_images) if group_of_image is None else torch.as_tensor(group_of_image).long()
-        if groups.shape != (self.num_images,) or (groups < 0).any():
-            raise ValueError(f"group_of_image needs {self.num_images} non-negative group indices")
+        groups = self._index_of_image(group_of_image, "group_of_image")
         self.num_groups = int(groups.max()) + 1
-        # image -> group (a buffer: saved with the checkpoint, moved with the module)
+        focus_sets = self._index_of_image(focus_set_of_image, "focus_set_of_image")
+        self.num_focus_sets = int(focus_sets.max()) + 1
+        # image -> group / focus set (buffers: moved with the module; rebuilt from the config on load)
         self.register_buffer("group_of_image", groups.clone(), persistent=False)
-        init = self._full(init_K)
-        raw_K = self._raw_from_K(torch.stack([init[groups == g].mean() if bool((groups == g).any()) else init.mean()
-                                              for g in range(self.num_groups)]))
-        raw_focus = self._raw_from_focus(self._full(init_focus_disparity))
+        self.register_buffer("focus_set_of_image", focus_sets.clone(), persistent=False)
+        raw_K = self._raw_from_K(self._per_set(self._full(init_K), groups, self.num_groups))
+        raw_focus = self._raw_from_focus(self._per_set(self._full(init_focus_disparity), focus_sets, self.num_focus_sets))
         self._store("raw_K", raw_K, self.learn_aperture)
         self._store("raw_focus", raw_focus, self.learn_focus)
+
+    def _index_of_image(self, index: Optional[Sequence[int]], name: str) -> Tensor:
+        """(num_images,) int64 set index of every image (None: one set per image); ValueError unless
+        there is one non-negative index per image."""
+        tensor = torch.arange(self.num_images) if index is None else torch.as_tensor(index).long()
+        if tensor.shape != (self.num_images,) or (tensor < 0).any():
+            raise ValueError(f"{name} needs {self.num_images} non-negative group indices")
+        return tensor
+
+    @staticmethod
+    def _per_set(values: Tensor, set_of_image: Tensor, count: int) -> Tensor:
+        """(count,) the mean of ``values`` (num_images,) over the images of each set (an index no image
+        has: the mean of all)."""
+        return torch.stack([values[set_of_image == g].mean() if bool((set_of_image == g).any()) else values.mean()
+                            for g in range(count)])
 
     def _full(self, value: float | Tensor) -> Tensor:
         tensor = torch.as_tensor(value, dtype=torch.float32).flatten()
@@ -179,9 +197,9 @@ class LensParams(nn.Module):
         return self._activate(raw, self.aperture_param) * self.k_factor
 
     def focus_disparity(self, image_index: Tensor | int | None = None) -> Tensor:
-        """Focus disparity 1/F (working units) of the given images ((M,) or all (N,))."""
-        raw = self.raw_focus if image_index is None else self.raw_focus[image_index]
-        return self._activate(raw, self.focus_param)
+        """Focus disparity 1/F (working units) of the given images ((M,) or all (N,)): their focus sets'."""
+        sets = self.focus_set_of_image if image_index is None else self.focus_set_of_image[image_index]
+        return self._activate(self.raw_focus[sets], self.focus_param)
 
     @torch.no_grad()
     def set_values(self, image_index: Tensor, K: Tensor | None = None, focus_disparity: Tensor | None = None,
@@ -195,7 +213,8 @@ class LensParams(nn.Module):
             # an image's K is its group's: the last value given for a group wins
             self.raw_K[self.group_of_image[image_index]] = self._raw_from_K(K.to(self.raw_K))
         if focus_disparity is not None and (self.learn_focus or frozen_too):
-            self.raw_focus[image_index] = self._raw_from_focus(focus_disparity.to(self.raw_focus))
+            # an image's focus is its focus set's: the last value given for a set wins
+            self.raw_focus[self.focus_set_of_image[image_index]] = self._raw_from_focus(focus_disparity.to(self.raw_focus))
 
     def param_groups(self) -> dict[str, list[nn.Parameter]]:
         """{"lens": learnable lens parameters} (empty list when both are frozen)."""
@@ -205,7 +224,7 @@ class LensParams(nn.Module):
         return (
             f"num_images={self.num_images}, learn_aperture={self.learn_aperture}, "
             f"learn_focus={self.learn_focus}, k_factor={self.k_factor}, aperture_param={self.aperture_param}, "
-            f"focus_param={self.focus_param}, num_groups={self.num_groups}"
+            f"focus_param={self.focus_param}, num_groups={self.num_groups}, num_focus_sets={self.num_focus_sets}"
         )
 
 

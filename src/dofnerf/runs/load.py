@@ -12,7 +12,7 @@ from omegaconf import DictConfig, OmegaConf
 from dofnerf.config import ModuleConfig, module_config
 from dofnerf.data.from_config import load_scene_from_config
 from dofnerf.data.scene import scene_info_for
-from dofnerf.dof.estimate import lens_groups
+from dofnerf.dof.estimate import focus_sets_of, lens_groups
 from dofnerf.errors import DofnerfError
 from dofnerf.runs.folder import check_checkpoint
 from dofnerf.train.module import DofNerfModule
@@ -24,6 +24,14 @@ def lens_group_of_image(cfg: ModuleConfig, scene) -> Optional[list[int]]:
     if not cfg.method.dof:
         return None
     return lens_groups(scene.kinds, str(cfg.lens.groups))[0]
+
+
+def lens_focus_set_of_image(cfg: ModuleConfig, scene) -> Optional[list[int]]:
+    """The focus set of every image of ``scene`` under ``lens.focus_groups``; None for a run without the
+    DoF plug-in."""
+    if not cfg.method.dof:
+        return None
+    return focus_sets_of(scene.kinds, str(cfg.lens.focus_groups))
 
 
 def run_config(run_dir: str | Path) -> DictConfig:
@@ -85,7 +93,8 @@ def load_run(run_dir: str | Path, checkpoint: Optional[str | Path] = None, devic
     check_checkpoint(str(path))
     module_cfg = saved_module_config(cfg)
     module = DofNerfModule(module_cfg, scene_info_for(scene), scene.num_images,
-                           lens_group_of_image=lens_group_of_image(module_cfg, scene))
+                           lens_group_of_image=lens_group_of_image(module_cfg, scene),
+                           lens_focus_set_of_image=lens_focus_set_of_image(module_cfg, scene))
     ckpt = torch.load(path, map_location="cpu", weights_only=False)
     missing, unexpected = module.load_state_dict(ckpt["state_dict"], strict=False)
     if unexpected or [m for m in missing if not m.endswith("lens_initialised")]:

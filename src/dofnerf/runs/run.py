@@ -33,7 +33,7 @@ from dofnerf.runs.folder import (
     run_identity,
     save_config_copy,
 )
-from dofnerf.runs.load import lens_group_of_image
+from dofnerf.runs.load import lens_focus_set_of_image, lens_group_of_image
 from dofnerf.runs.machine import device_name, git_commit, peak_memory_mb, set_threads
 from dofnerf.runs.record import MetricsRecord, RunIdentity
 from dofnerf.runs.refocus import reference_block, refocus_gamma
@@ -87,7 +87,8 @@ def train_run(cfg: DictConfig, run_dir: Optional[Path] = None, *,
     datamodule.setup()
     module_cfg = module_config(cfg)
     module = DofNerfModule(module_cfg, scene_info_for(scene), scene.num_images, identity=identity,
-                           lens_group_of_image=lens_group_of_image(module_cfg, scene))
+                           lens_group_of_image=lens_group_of_image(module_cfg, scene),
+                           lens_focus_set_of_image=lens_focus_set_of_image(module_cfg, scene))
 
     ckpt_path = find_resume_checkpoint(cfg, run_dir)
     if ckpt_path is not None:

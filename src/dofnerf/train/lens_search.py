@@ -104,6 +104,7 @@ def search_lens(module) -> Optional[dict]:
     P = min(int(module.cfg.train.patch_size), scene.height, scene.width)
     train_ids = [int(i) for i in scene.train_ids.tolist()]
     groups = {i: int(module.lens.group_of_image[i]) for i in train_ids}
+    focus_sets = {i: int(module.lens.focus_set_of_image[i]) for i in train_ids}
     sharp = declared_sharp(scene, groups) if bool(lens_cfg.init_known_sharp) else []
     sharp_set = set(sharp)
     searched = [i for i in train_ids if i not in sharp_set]
@@ -117,6 +118,7 @@ def search_lens(module) -> Optional[dict]:
             refine=bool(lens_cfg.init_refine),
             search=str(lens_cfg.init_search),
             field_blur=str(lens_cfg.init_field_blur),
+            focus_sets={i: focus_sets[i] for i in searched},
         )
     if sharp:
         # declared all-in-focus by the data: in focus (K = 0, still learnable), no search; the focus

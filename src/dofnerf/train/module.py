@@ -48,10 +48,13 @@ class DofNerfModule(L.LightningModule):
         identity: the run's ``{"config_hash", "config"}``, saved in checkpoints.
         lens_group_of_image: (num_images,) lens group of every image (images of a group share K; see
             :mod:`dofnerf.dof.estimate`); None: one group per image.
+        lens_focus_set_of_image: (num_images,) focus set of every image (images of a set share one focus
+            disparity); None: one focus per image.
     """
 
     def __init__(self, cfg: ModuleConfig, scene_info: SceneInfo, num_images: int, *,
-                 identity: Optional[dict] = None, lens_group_of_image: Optional[list[int]] = None) -> None:
+                 identity: Optional[dict] = None, lens_group_of_image: Optional[list[int]] = None,
+                 lens_focus_set_of_image: Optional[list[int]] = None) -> None:
         super().__init__()
         self.cfg = cfg
         # {"config_hash", "config"} of the run (runs/folder.py): saved in every checkpoint, so that a
@@ -78,6 +81,7 @@ class DofNerfModule(L.LightningModule):
                 aperture_param=str(lens.aperture_param),
                 group_of_image=lens_group_of_image,
                 focus_param=str(lens.focus_param),
+                focus_set_of_image=lens_focus_set_of_image,
             )
             backend_setting()  # a bad DOFNERF_SCATTER fails here, not at the first scatter
             self.head = ScatterHead(

@@ -24,6 +24,7 @@ lens:
   init_K: 5.0
   init_focus_disparity: 0.5
   groups: image
+  focus_groups: image
   aperture_param: relu
   focus_param: relu
   fixed_at: released
