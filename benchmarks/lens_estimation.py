@@ -29,8 +29,8 @@ from typing import Any, Optional
 import torch
 
 #: Estimator variants: name -> estimate_lenses keyword overrides (plus ``groups``, the lens-groups mode,
-#: ``focus_groups``, the focus-sets mode, and ``patches``, the evidence's patch count per image in place of
-#: ``lens.init_patches``).
+#: ``focus_groups``, the focus-sets mode, ``patches``, the evidence's patch count per image in place of
+#: ``lens.init_patches``, and ``placement``, the evidence's placement in place of ``lens.init_placement``).
 VARIANTS: dict[str, dict[str, Any]] = {
     "default": {},
     "full": {"search": "full"},
@@ -58,6 +58,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "field_blur_no_rule": {"field_blur": "mean", "in_focus_max_radius_px": 0.0},
     "focus_per_image": {"focus_groups": "image"},
     "focus_setting": {"focus_groups": "setting"},
+    "placement_depth": {"placement": "depth"},
 }
 
 
@@ -131,6 +132,7 @@ def run_variant(cfg, module, scene_data, evidence: dict, variant: dict[str, Any]
     lens_cfg = cfg["lens"]
     options = dict(variant)
     options.pop("patches", None)
+    options.pop("placement", None)
     mode = options.pop("groups", str(lens_cfg["groups"]))
     group_of_image = lens_groups(scene_data.kinds, mode)[0]
     focus_set = focus_sets_of(scene_data.kinds, options.pop("focus_groups", str(lens_cfg["focus_groups"])))
@@ -189,15 +191,20 @@ def main(argv: Optional[list[str]] = None) -> int:
             print(f"{scene}: no ground-truth lenses; skipped", file=sys.stderr)
             continue
         P = min(int(module.cfg.train.patch_size), scene_data.height, scene_data.width)
-        evidence_of: dict[int, tuple[dict, float]] = {}  # patch count -> (evidence, render seconds)
+        # (patch count, placement) -> (evidence, render seconds)
+        evidence_of: dict[tuple[int, str], tuple[dict, float]] = {}
         results[scene] = {"evidence_seconds": {}, "variants": {}}
         for name in args.variants.split(","):
             patches = int(VARIANTS[name].get("patches", cfg["lens"]["init_patches"]))
-            if patches not in evidence_of:
+            placement = str(VARIANTS[name].get("placement", cfg["lens"]["init_placement"]))
+            key = (patches, placement)
+            if key not in evidence_of:
                 started = time.perf_counter()
-                evidence_of[patches] = (lens_evidence(module, scene_data, P, patches), time.perf_counter() - started)
-                results[scene]["evidence_seconds"][patches] = evidence_of[patches][1]
-            evidence, render_seconds = evidence_of[patches]
+                evidence_of[key] = (lens_evidence(module, scene_data, P, patches, placement=placement),
+                                    time.perf_counter() - started)
+                label = str(patches) if placement == "grid" else f"{patches}-{placement}"
+                results[scene]["evidence_seconds"][label] = evidence_of[key][1]
+            evidence, render_seconds = evidence_of[key]
             r = run_variant(cfg, module, scene_data, evidence, VARIANTS[name])
             results[scene]["variants"][name] = r
             s = r["summary"]

@@ -20,7 +20,7 @@ def test_every_variant_names_known_estimator_options():
 
     from dofnerf.dof.estimate import estimate_lenses
 
-    accepted = set(inspect.signature(estimate_lenses).parameters) | {"groups", "focus_groups", "patches"}
+    accepted = set(inspect.signature(estimate_lenses).parameters) | {"groups", "focus_groups", "patches", "placement"}
     for name, options in lens_estimation.VARIANTS.items():
         assert set(options) <= accepted, name
 

@@ -35,19 +35,19 @@ BIN = Path(sys.executable).parent
 
 #: Config hashes of compositions that cover every group, first computed on the tree before the schemas
 #: existed (untyped YAML, commit de2bf57): the schemas must not change what a run's identity is. A
-#: deliberate change of a key or a default changes them: recompute them then (last: the grid
-#: backbone's bench profile with grid_cpu's joint rate and parameter averages).
+#: deliberate change of a key or a default changes them: recompute them then (last: the
+#: lens search's depth-guided patch placement, lens.init_placement=depth).
 PINNED_HASHES = [
-    (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "c4c97aa20fc81934"),
-    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "1f388f5998569d38"),
+    (["backbone=nerf", "method=dof", "lens=learn_both", "profile=cpu"], "5f2e81fe246078bf"),
+    (["backbone=grid", "method=dof_paper", "lens=aperture_only", "profile=bench"], "683a2057636d5392"),
     (["backbone=dsnerf", "method=nerf", "lens=focus_only", "profile=smoke"], "5efe02197935f529"),
-    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "e3eee70c09581039"),
-    (["data=triplet", "data.root=/x", "data.scene=y"], "55731f29f7b725ff"),
-    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "21603597330e942c"),
-    (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "185b0c76d69bb1dc"),
-    (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "2ec4ad8a1b5481c3"),
-    (["search.scenes=[proc-0,proc-2]"], "c4c97aa20fc81934"),  # search does not change a run
-    (["train.adam_betas=[0.9,0.99]"], "b1d3f8af9d81a635"),
+    (["experiment=bench/dof", "+cell=both", "data.scene=deep"], "30701f595d0325b2"),
+    (["data=triplet", "data.root=/x", "data.scene=y"], "1d8d15c4904c87c8"),
+    (["data.scene=proc-3", "backbone=grid", "profile=cpu"], "67ac268407fc70fe"),
+    (["lens.init=constant", "lens.init_K=0.5", "lens.init_focus_disparity=0.3"], "1b5525843fda09a8"),
+    (["experiment=paper/real_dof", "data.root=/x", "data.scene=s"], "000650ba56104253"),
+    (["search.scenes=[proc-0,proc-2]"], "5f2e81fe246078bf"),  # search does not change a run
+    (["train.adam_betas=[0.9,0.99]"], "eeb41d9318ade099"),
 ]
 
 

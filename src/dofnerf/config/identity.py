@@ -30,7 +30,7 @@ HASH_EXCLUDED_NESTED = ("train.stop_at_step", "trainer.enable_progress_bar")
 #: Keys added after runs existed, with the value that trains as those runs did: at that value a key is
 #: left out of the hash, so adding it does not change the identity (and the folder) of any earlier run.
 HASH_NEUTRAL_DEFAULTS: dict[str, Any] = {"lens.init_field_blur": "none", "method.depth_gradient": True,
-                                         "lens.focus_groups": "image"}
+                                         "lens.focus_groups": "image", "lens.init_placement": "grid"}
 #: Hex digits of the config hash that a run folder's name carries (metrics.json keeps all 16).
 RUN_NAME_HASH_DIGITS = 8
 #: Override keys that the readable part of a run folder's name leaves out: the name already says them

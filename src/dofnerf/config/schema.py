@@ -171,7 +171,11 @@ class LensConfig:
     """data init: the learned K starts at this multiple of the estimate (a field pretrained on captures of
     different focus averages them, so the estimate is low)"""
     init_patches: int = 12
-    """data init: patches per image (train.patch_size, on a grid over the image)"""
+    """data init: patches per image (train.patch_size)"""
+    init_placement: str = "depth"
+    """data init: where the patches go: depth (per image, where a coarse render's disparity varies most:
+    train/lens_search.py; chosen on the tuning seeds, docs/method.md) | grid (the same grid over every
+    image, the former default)"""
     init_K: Optional[float] = None
     """constant initial K (method.units); null: the released trainer's (raw 0.5, x10 in legacy units: K = 5;
     in physical units the K that blurs like it near its focus, dof/lens.py)"""

@@ -62,6 +62,7 @@ def validate_train_config(cfg: DictConfig) -> None:
     # scene renderer for the CLI's fast error paths (unknown options, wrong types, --help)
     from dofnerf.data.scenes.catalog import SCENE_NAMES, is_builtin_scene
     from dofnerf.dof.estimate import FIELD_BLUR_MODES, FOCUS_GROUP_MODES, GROUP_MODES, SEARCHES
+    from dofnerf.train.lens_search import PLACEMENTS
 
     missing = [k for k in ("train.steps", "train.pretrain_steps") if OmegaConf.is_missing(cfg, k)]
     if missing:
@@ -133,6 +134,7 @@ def validate_train_config(cfg: DictConfig) -> None:
         require_choice(cfg, "lens.init", ["data", "constant", "truth"])
         require_choice(cfg, "lens.groups", GROUP_MODES)
         require_choice(cfg, "lens.focus_groups", FOCUS_GROUP_MODES)
+        require_choice(cfg, "lens.init_placement", PLACEMENTS)
         require_choice(cfg, "lens.init_search", SEARCHES)
         require_choice(cfg, "lens.init_field_blur", FIELD_BLUR_MODES)
         require_positive_float(cfg, "lens.init_K_scale")

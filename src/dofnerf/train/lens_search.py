@@ -28,6 +28,18 @@ from dofnerf.dof.units import lens_disparity
 from dofnerf.errors import DofnerfError
 
 
+#: How the lens search places its evidence patches (``lens.init_placement``): ``grid`` (a fixed grid over
+#: every image, :func:`probe_anchors`) or ``depth`` (where the field's disparity varies most,
+#: :func:`depth_anchors`).
+PLACEMENTS = ("grid", "depth")
+#: ``depth`` placement: stride (pixels) of the coarse disparity render the patches are chosen on, and of
+#: the candidate patch corners.
+PLACEMENT_STRIDE_PX = 4
+#: ``depth`` placement: two chosen patches overlap by at most this fraction of a patch's side along
+#: either axis (so a depth edge is not probed by several near-copies of one patch).
+PLACEMENT_MAX_OVERLAP = 0.5
+
+
 def probe_anchors(height: int, width: int, patch: int, count: int) -> list[tuple[int, int]]:
     """About ``count`` patch corners on a rows x cols grid spread evenly over the image, rows / cols
     following the image's aspect ratio (12 patches of 32 px tile a 128 x 96 image exactly); clamped
@@ -38,6 +50,68 @@ def probe_anchors(height: int, width: int, patch: int, count: int) -> list[tuple
     ys = torch.linspace(0, height - patch, rows).round().long().tolist()
     xs = torch.linspace(0, width - patch, cols).round().long().tolist()
     return list(dict.fromkeys((y, x) for y in ys for x in xs))
+
+
+def depth_anchors(coarse_disparity: Tensor, stride: int, height: int, width: int, patch: int,
+                  count: int) -> list[tuple[int, int]]:
+    """About ``count`` patch corners where the disparity varies most: the blur a lens gives differs most
+    between depths, so such patches tell K and the focus apart, and a small object in front of a flat
+    background is probed wherever it is (a fixed grid can miss it).
+
+    Candidates are the corners on a ``stride`` grid inside the image; each scores the range (max - min)
+    of ``coarse_disparity`` over its patch. Corners are taken one at a time: the best-scoring one that
+    overlaps every taken one by at most :data:`PLACEMENT_MAX_OVERLAP` of the side along one axis, and
+    among equal scores (a flat region) the one farthest from those taken, so a flat image gets patches
+    spread over it. Where no candidate is left, the :func:`probe_anchors` grid fills up.
+
+    Args:
+        coarse_disparity: (h, w) disparity rendered at every ``stride``-th pixel (pixel (y s, x s)).
+        stride: pixels between coarse samples; height, width: the image; patch: patch side (pixels).
+    Returns:
+        corners (y, x), in the order taken.
+    """
+    count = max(1, int(count))
+    span = max(1, -(-patch // stride))  # coarse samples along a patch side
+    d = coarse_disparity.float()[None, None]
+    if d.shape[-2] < span or d.shape[-1] < span:
+        return probe_anchors(height, width, patch, count)
+    # range of every span x span window of the coarse map, window (i, j) = the patch at (i s, j s)
+    ranges = (torch.nn.functional.max_pool2d(d, span, stride=1) + torch.nn.functional.max_pool2d(-d, span, stride=1))[0, 0]
+    rows = min(ranges.shape[0], (height - patch) // stride + 1)
+    cols = min(ranges.shape[1], (width - patch) // stride + 1)
+    ys, xs = torch.meshgrid(torch.arange(rows) * stride, torch.arange(cols) * stride, indexing="ij")
+    corners = torch.stack([ys.flatten(), xs.flatten()], dim=1)  # (n, 2) pixels
+    scores = ranges[:rows, :cols].flatten()
+    free = torch.ones(scores.numel(), dtype=torch.bool)
+    nearest = torch.full((scores.numel(),), float("inf"))  # Chebyshev distance to the nearest taken corner
+    limit = patch - PLACEMENT_MAX_OVERLAP * patch
+    chosen: list[tuple[int, int]] = []
+    while len(chosen) < count and bool(free.any()):
+        best = scores[free].max()
+        ties = free & (scores == best)
+        pick = int(torch.where(ties, nearest, torch.full_like(nearest, -1.0)).argmax())
+        y, x = int(corners[pick, 0]), int(corners[pick, 1])
+        chosen.append((y, x))
+        offsets = (corners - corners[pick]).abs()
+        free &= (offsets[:, 0] >= limit) | (offsets[:, 1] >= limit)
+        nearest = torch.minimum(nearest, offsets.max(dim=1).values.float())
+    for corner in probe_anchors(height, width, patch, count):
+        if len(chosen) >= count:
+            break
+        if corner not in chosen:
+            chosen.append(corner)
+    return chosen
+
+
+def _coarse_disparity(module, scene, index: int, stride: int, chunk: int) -> Tensor:
+    """(ceil(H / stride), ceil(W / stride)) disparity of training image ``index`` rendered at every
+    ``stride``-th pixel (the backbone's own disparity; only its variation is used)."""
+    rays = image_rays(scene, index)
+    rows = torch.arange(0, scene.height, stride)
+    cols = torch.arange(0, scene.width, stride)
+    sel = (rows[:, None] * scene.width + cols[None, :]).flatten()
+    out = module.backbone.render_rays_inference(rays[sel].to(module.device), chunk=chunk)
+    return out.disparity.float().cpu().reshape(rows.numel(), cols.numel())
 
 
 @torch.no_grad()
@@ -55,23 +129,29 @@ def max_radius_px(lens, units: str, scene_info) -> Tensor:
 
 @torch.no_grad()
 def lens_evidence(module, scene, patch_size: int, patches: int,
-                  images: Optional[list[int]] = None) -> dict[int, ImageEvidence]:
+                  images: Optional[list[int]] = None, placement: str = "grid") -> dict[int, ImageEvidence]:
     """Training image index -> :class:`~dofnerf.dof.estimate.ImageEvidence`: ``patches`` patches of
-    ``patch_size`` px on a grid over each training image (or each of ``images``), rendered by
-    ``module.backbone`` (evaluation mode), with their disparity in the lens model's units and the
-    observed patches."""
+    ``patch_size`` px over each training image (or each of ``images``), rendered by ``module.backbone``
+    (evaluation mode), with their disparity in the lens model's units and the observed patches.
+    ``placement``: ``grid`` (the same grid on every image, :func:`probe_anchors`) or ``depth`` (per
+    image, where a coarse render's disparity varies most, :func:`depth_anchors`)."""
+    if placement not in PLACEMENTS:
+        raise ValueError(f"placement must be one of {', '.join(PLACEMENTS)}, got {placement!r}")
     units = module.cfg.method.units
     chunk = int(module.cfg.eval.chunk_rays)
     P = patch_size
-    anchors = probe_anchors(scene.height, scene.width, P, count=patches)
-    sel = torch.cat(
-        [(torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten() for y, x in anchors]
-    )
-    M = len(anchors)
+    grid = probe_anchors(scene.height, scene.width, P, count=patches)
     was_training = module.backbone.training
     module.backbone.eval()
     evidence = {}
     for index in (scene.train_ids.tolist() if images is None else images):
+        anchors = grid
+        if placement == "depth":
+            coarse = _coarse_disparity(module, scene, int(index), PLACEMENT_STRIDE_PX, chunk)
+            anchors = depth_anchors(coarse, PLACEMENT_STRIDE_PX, scene.height, scene.width, P, patches)
+        sel = torch.cat([(torch.arange(y, y + P)[:, None] * scene.width + torch.arange(x, x + P)[None, :]).flatten()
+                         for y, x in anchors])
+        M = len(anchors)
         rays = image_rays(scene, index)
         out = module.backbone.render_rays_inference(rays[sel].to(module.device), chunk=chunk)
         disparity = lens_disparity(out.disparity.float().cpu(), units=units, ndc_near=module.scene_info.ndc_near)
@@ -110,7 +190,8 @@ def search_lens(module) -> Optional[dict]:
     searched = [i for i in train_ids if i not in sharp_set]
     estimates = {}
     if searched:
-        evidence = lens_evidence(module, scene, P, int(lens_cfg.init_patches), images=searched)
+        evidence = lens_evidence(module, scene, P, int(lens_cfg.init_patches), images=searched,
+                                 placement=str(lens_cfg.init_placement))
         estimates = estimate_lenses(
             evidence, {i: groups[i] for i in searched}, gamma=gamma, patch_size=P,
             in_focus_max_radius_px=float(lens_cfg.init_in_focus_max_radius_px),
