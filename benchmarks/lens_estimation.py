@@ -48,6 +48,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "tolerance0": {"in_focus_tolerance": 0.0},
     "radius05": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 0.5},
     "radius075": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 0.75},
+    "radius1": {"in_focus_tolerance": 0.0, "in_focus_max_radius_px": 1.0},
     "per_image": {"groups": "image"},
     "no_refine": {"refine": False},
     "field_blur": {"field_blur": "mean"},
@@ -59,6 +60,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "focus_per_image": {"focus_groups": "image"},
     "focus_setting": {"focus_groups": "setting"},
     "placement_depth": {"placement": "depth"},
+    "placement_grid": {"placement": "grid"},
 }
 
 
