@@ -32,8 +32,9 @@ def test_one_scene_end_to_end(tmp_path, capsys):
                                  "--variants", "default,patches12_full_grid,patches8_grid"])
     assert code == 0
     result = json.loads((out / "lens_estimation.json").read_text())["proc-0"]
-    # the smoke profile's patch count (the schema's 12) and the 8 of a variant: evidence rendered once each
-    assert set(result["evidence_seconds"]) == {"12", "8"}
+    # the smoke profile's patch count (the schema's 12) and the 8 of a variant, both at the default
+    # (depth-guided) placement: evidence rendered once each
+    assert set(result["evidence_seconds"]) == {"12-depth", "8-depth"}
     for name in ("default", "patches12_full_grid", "patches8_grid"):
         variant = result["variants"][name]
         assert variant["seconds"] > 0 and variant["images"] and all("K_true" in row for row in variant["images"])
