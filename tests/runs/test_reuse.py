@@ -39,16 +39,21 @@ def test_a_key_added_later_leaves_the_hash_at_its_neutral_value_only(tmp_path):
     from dofnerf.config.identity import HASH_NEUTRAL_DEFAULTS, hashed_config
 
     plain = _cfg(tmp_path, "method=dof")
+    # keys whose default changed after they were added: their default trains differently, so it is hashed
+    changed_defaults = {"lens.init_placement": "depth"}
     for dotted, neutral in HASH_NEUTRAL_DEFAULTS.items():
+        # every other key's default is still its neutral value
+        assert OmegaConf.select(plain, dotted) == changed_defaults.get(dotted, neutral)
         # at the neutral value (the one the runs before the key trained with) the key is left out
         value = str(neutral).lower() if isinstance(neutral, bool) else str(neutral)
         at_neutral = _cfg(tmp_path, "method=dof", f"{dotted}={value}")
         assert OmegaConf.select(at_neutral, dotted) == neutral
         head, _, leaf = dotted.rpartition(".")
         assert leaf not in OmegaConf.select(OmegaConf.create(hashed_config(at_neutral)), head)
-    # a default that changed later (the depth-guided lens evidence) is hashed: such runs train differently
-    assert hashed_config(plain)["lens"]["init_placement"] == "depth"
-    assert config_hash(plain) != config_hash(_cfg(tmp_path, "method=dof", "lens.init_placement=grid"))
+    for dotted, default in changed_defaults.items():
+        assert OmegaConf.select(OmegaConf.create(hashed_config(plain)), dotted) == default
+        neutral = str(HASH_NEUTRAL_DEFAULTS[dotted])
+        assert config_hash(plain) != config_hash(_cfg(tmp_path, "method=dof", f"{dotted}={neutral}"))
     changed = _cfg(tmp_path, "method=dof", "lens.init_field_blur=mean")
     assert config_hash(changed) != config_hash(plain)
     assert hashed_config(changed)["lens"]["init_field_blur"] == "mean"
